@@ -1,0 +1,1 @@
+"""Simulators: the kinematic floor and the virtual Roomba (and the topological robot)."""
