@@ -1,0 +1,85 @@
+"""The `roomba-dsl` command: argument parsing and rendering only.
+
+Each area of the toolchain has its own command module with a ``register`` function
+that adds its sub-commands; a handler takes the parsed arguments and returns the exit
+code: 0 ok, 1 the input is wrong, 2 usage or I/O, 130 interrupted. The library never
+prints or exits; this package does both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+
+from roomba_dsl import __version__
+from roomba_dsl.cli import (
+    execute_cmd,
+    localize_cmd,
+    map_cmd,
+    mission_cmd,
+    oi_cmd,
+    robot_cmd,
+)
+from roomba_dsl.cli.render import print_error
+from roomba_dsl.errors import RoombaDslError
+
+_MODULES = (map_cmd, mission_cmd, localize_cmd, execute_cmd, oi_cmd, robot_cmd)
+
+# Command groups with sub-commands of their own, shared by several modules
+# (`map build` belongs to localization, `map plot` to the map module).
+_GROUPS = {
+    "map": "map tools: transitions, plot, generate, build",
+    "schema": "print a JSON Schema",
+    "oi": "Open Interface tools: decode",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="roomba-dsl",
+        description="Maps, missions, localization and execution for line-following Roombas.",
+    )
+    parser.add_argument("--version", action="version", version=f"roomba-dsl {__version__}")
+    top = parser.add_subparsers(dest="command", metavar="COMMAND")
+    top.required = True
+    groups = {}
+    for name, help_text in _GROUPS.items():
+        group = top.add_parser(name, help=help_text, description=help_text)
+        sub = group.add_subparsers(dest=f"{name}_command", metavar="SUBCOMMAND")
+        sub.required = True
+        groups[name] = sub
+    for module in _MODULES:
+        module.register(top, groups)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.handler(args)
+        return code
+    except RoombaDslError as exc:
+        print_error(exc)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # `roomba-dsl ... | head`: the reader left; nothing more to say.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    except Exception as exc:  # last resort: never show a user a traceback
+        if os.environ.get("ROOMBA_DSL_DEBUG"):
+            raise
+        print(
+            f"internal error: {type(exc).__name__}: {exc}\n"
+            "hint: this is a bug in roomba-dsl; rerun with ROOMBA_DSL_DEBUG=1 "
+            "for the traceback and report it",
+            file=sys.stderr,
+        )
+        return 70

@@ -1,0 +1,133 @@
+"""One error family for the whole toolchain, with source locations.
+
+Every error the library raises on purpose is a :class:`RoombaDslError`; the CLI maps
+each to an exit code (``exit_code``) and renders it. Foreign exceptions (OSError,
+yaml, lark, serial) are translated at the edge that calls the foreign code, with
+``raise ... from exc``::
+
+    RoombaDslError                     exit
+    ├── UsageError                        2  bad arguments, missing or unreadable files
+    ├── DiagnosticsError                  1  one or more Diagnostics with spans
+    │   ├── MapError                         the map file is wrong
+    │   ├── MissionSyntaxError               the mission does not parse
+    │   └── MissionError                     the mission does not fit the map
+    ├── PlanError                         1  no route (goal unreachable, avoided away)
+    ├── TripLogError                      1  a trip log or recording is malformed
+    └── RobotError                        1  the robot or its link failed at run time
+        ├── LinkError                        the serial port vanished or cannot open
+        └── ProtocolError                    the OI byte stream cannot be understood
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from enum import Enum
+
+
+class Severity(Enum):
+    """How bad a diagnostic is."""
+
+    ERROR = "error"
+    """The input cannot be used."""
+    WARNING = "warning"
+    """The input works, but probably not as meant."""
+
+
+@dataclass(frozen=True, slots=True)
+class Span:
+    """A place in a source file; lines and columns count from 1."""
+
+    file: str
+    line: int
+    column: int
+    end_line: int | None = None
+    end_column: int | None = None
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.column}"
+
+
+@dataclass(frozen=True, slots=True)
+class Diagnostic:
+    """One problem found in an input file: data, rendered by the CLI."""
+
+    code: str
+    message: str
+    span: Span | None = None
+    hint: str | None = None
+    severity: Severity = Severity.ERROR
+
+    def render(self) -> str:
+        """The one-line form `file:line:col: error[CODE]: message`."""
+        where = f"{self.span}: " if self.span else ""
+        return f"{where}{self.severity.value}[{self.code}]: {self.message}"
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "severity": self.severity.value,
+            "code": self.code,
+            "message": self.message,
+            "file": self.span.file if self.span else None,
+            "line": self.span.line if self.span else None,
+            "column": self.span.column if self.span else None,
+            "hint": self.hint,
+        }
+
+
+class RoombaDslError(Exception):
+    """Base of every error this package raises on purpose."""
+
+    exit_code = 1
+
+
+class UsageError(RoombaDslError):
+    """Bad command-line usage or an input file that cannot be read at all."""
+
+    exit_code = 2
+
+    def __init__(self, message: str, hint: str | None = None) -> None:
+        super().__init__(message)
+        self.hint = hint
+
+
+class DiagnosticsError(RoombaDslError):
+    """A file was read and found wrong; carries every problem found in one pass."""
+
+    def __init__(self, diagnostics: Iterable[Diagnostic]) -> None:
+        self.diagnostics = tuple(diagnostics)
+        first = self.diagnostics[0].render() if self.diagnostics else "invalid input"
+        more = len(self.diagnostics) - 1
+        super().__init__(first + (f" (and {more} more)" if more > 0 else ""))
+
+
+class MapError(DiagnosticsError):
+    """The map file is wrong (schema or semantics)."""
+
+
+class MissionSyntaxError(DiagnosticsError):
+    """The mission script does not parse."""
+
+
+class MissionError(DiagnosticsError):
+    """The mission parses but does not fit the map."""
+
+
+class PlanError(RoombaDslError):
+    """No route exists for a goal."""
+
+
+class TripLogError(RoombaDslError):
+    """A trip log or a path recording is malformed; the message names file and line."""
+
+
+class RobotError(RoombaDslError):
+    """The robot or its link failed while running."""
+
+
+class LinkError(RobotError):
+    """The serial port cannot be opened or vanished."""
+
+
+class ProtocolError(RobotError):
+    """The Open Interface byte stream cannot be understood."""

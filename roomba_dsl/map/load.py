@@ -1,0 +1,598 @@
+"""Loading map files: bytes ▶ YAML values ▶ schema ▶ semantic checks ▶ :class:`Map`.
+
+Every problem of a stage is collected in one pass and raised together as a
+:class:`~roomba_dsl.errors.MapError` whose diagnostics point into the YAML. A stage
+that fails stops the later ones (semantic checks need well-typed values).
+
+Semantic codes:
+    M201 unknown crossroad          M202 branch used twice
+    M203 reverse-transition cell disagrees with the topology
+    M204 reliability column does not sum to 1 (negatives are M104 from the schema)
+    M206 geometry end far from its crossroad
+    M207 geometry heading disagrees with its branch
+    M208 crossroad unreachable from the others
+    M209 duplicate or clashing names  M210 station on an unknown crossroad
+    M211 geometry cannot be derived   M212 recording missing or malformed
+    M213 reverse-transition table names an unknown directed path
+"""
+
+from __future__ import annotations
+
+import contextlib
+import difflib
+import gc
+import itertools
+import math
+import os
+from collections.abc import Iterable, Iterator, Mapping
+from typing import Any
+
+import numpy as np
+
+from roomba_dsl.errors import Diagnostic, MapError, RoombaDslError, Span, UsageError
+from roomba_dsl.map.model import (
+    PAPER_RELIABILITY,
+    Action,
+    Branch,
+    BranchEnd,
+    Crossroad,
+    Map,
+    Path,
+    Point,
+    ReliabilityTable,
+    Turn,
+    freeze_table,
+)
+from roomba_dsl.map.recording import read_recording
+from roomba_dsl.map.schema import check_schema
+from roomba_dsl.map.yamlio import MAX_BYTES, KeyPath, Located, load_yaml
+
+END_TOLERANCE_M = 0.3
+"""How far a geometry end may lie from its crossroad (tape, placement)."""
+RECORDED_END_TOLERANCE = 0.15
+"""Recorded paths drift: their end may be off by this fraction of their length too."""
+HEADING_TOLERANCE_DEG = 30.0
+"""How far the first/last heading of a geometry may turn from its branch."""
+HEADING_PROBE_M = 0.2
+"""Headings are measured over this much of the polyline at each end."""
+SUM_TOLERANCE = 1e-6
+
+
+def load_map(file: str) -> Map:
+    """Read, check and build the map in ``file``.
+
+    Raises:
+        UsageError: the file cannot be read.
+        MapError: the map is wrong; carries every diagnostic found.
+    """
+    try:
+        with open(file, "rb") as handle:
+            data = handle.read(MAX_BYTES + 1)
+    except FileNotFoundError as exc:
+        raise UsageError(f"{file}: no such map file") from exc
+    except IsADirectoryError as exc:
+        raise UsageError(f"{file}: is a folder, not a map file") from exc
+    except OSError as exc:
+        raise UsageError(f"{file}: cannot read: {exc.strerror or exc}") from exc
+    return load_map_bytes(file, data)
+
+
+def load_map_bytes(file: str, data: bytes) -> Map:
+    """Like :func:`load_map` for bytes already read (``file`` names them in diagnostics)."""
+    with _cyclic_gc_paused():
+        return _load_map_bytes(file, data)
+
+
+@contextlib.contextmanager
+def _cyclic_gc_paused() -> Iterator[None]:
+    # A big map allocates a few hundred thousand acyclic objects; the cyclic GC would
+    # rescan them again and again (measured: a third of the load time of a
+    # 10,000-crossroad map). Reference counting still frees everything.
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _load_map_bytes(file: str, data: bytes) -> Map:
+    located, diagnostics = load_yaml(file, data)
+    if located is None:
+        raise MapError(diagnostics)
+    diagnostics = check_schema(located)
+    if diagnostics:
+        raise MapError(diagnostics)
+    return _Checker(located).build()
+
+
+def map_from_document(document: Mapping[str, Any], file: str = "<generated>") -> Map:
+    """Build a map from an in-memory document (generated maps); same checks, no spans."""
+    located = Located(file, dict(document), {}, {})
+    diagnostics = check_schema(located)
+    if diagnostics:
+        raise MapError(diagnostics)
+    return _Checker(located).build()
+
+
+def validate_map(file: str) -> list[Diagnostic]:
+    """Every problem of the map file as diagnostics (empty when it is valid).
+
+    Raises:
+        UsageError: the file cannot be read at all.
+    """
+    try:
+        load_map(file)
+    except MapError as exc:
+        return list(exc.diagnostics)
+    return []
+
+
+def _did_you_mean(name: str, options: Iterable[str]) -> str | None:
+    close = difflib.get_close_matches(name, list(options), n=1)
+    return f"did you mean {close[0]!r}?" if close else None
+
+
+class _Checker:
+    """Semantic checks over schema-valid values; collects diagnostics as it goes."""
+
+    def __init__(self, located: Located) -> None:
+        self.loc = located
+        self.doc: dict[str, Any] = located.value
+        self.diags: list[Diagnostic] = []
+
+    def error(
+        self, code: str, message: str, path: KeyPath, hint: str | None = None, *, key: bool = False
+    ) -> None:
+        self.diags.append(Diagnostic(code, message, self.loc.span(path, key=key), hint))
+
+    def build(self) -> Map:
+        crossroads = {
+            name: Crossroad(name, float(c["x"]), float(c["y"]))
+            for name, c in self.doc["crossroads"].items()
+        }
+        paths = self._paths(crossroads)
+        self._names(crossroads, paths)
+        stations = self._stations(crossroads)
+        reliability = (
+            self._reliability(self.doc.get("reliability"), ("reliability",)) or PAPER_RELIABILITY
+        )
+        overrides = self._overrides(reliability)
+        geometry = self._geometry(crossroads, paths)
+        self._reachable(crossroads, paths)
+        if self.diags:
+            raise MapError(self.diags)
+        try:
+            built = Map.build(
+                name=str(
+                    self.doc.get("name", os.path.splitext(os.path.basename(self.loc.file))[0])
+                ),
+                crossroads=crossroads,
+                paths=paths,
+                geometry=geometry,
+                reliability=reliability,
+                reliability_overrides=overrides,
+                stations=stations,
+            )
+        except ValueError as exc:  # guarded by the checks above; kept as a clear error
+            raise MapError([Diagnostic("M202", str(exc), Span(self.loc.file, 1, 1))]) from exc
+        self._reverse_transitions(built)
+        if self.diags:
+            raise MapError(self.diags)
+        return built
+
+    # -- topology ----------------------------------------------------------------
+
+    def _paths(self, crossroads: Mapping[str, Crossroad]) -> dict[str, Path]:
+        used: dict[tuple[str, str], str] = {}
+        paths: dict[str, Path] = {}
+        for name, raw in self.doc["paths"].items():
+            ends: list[BranchEnd] = []
+            for side in ("from", "to"):
+                crossroad, _, branch = str(raw[side]).rpartition(".")
+                where = ("paths", name, side)
+                if crossroad not in crossroads:
+                    self.error(
+                        "M201",
+                        f"path {name!r}: unknown crossroad {crossroad!r} in {side}: {raw[side]}",
+                        where,
+                        _did_you_mean(crossroad, crossroads)
+                        or f"crossroads are: {', '.join(sorted(crossroads)[:20])}",
+                    )
+                    continue
+                key = (crossroad, branch)
+                if key in used:
+                    self.error(
+                        "M202",
+                        f"path {name!r}: branch {branch} of crossroad {crossroad} is already used "
+                        f"by path {used[key]!r}",
+                        where,
+                        "each branch of a crossroad holds one path end; pick a free branch",
+                    )
+                    continue
+                used[key] = name
+                ends.append(BranchEnd(crossroad, Branch[branch]))
+            if len(ends) == 2:
+                paths[name] = Path(name, ends[0], ends[1])
+        return paths
+
+    def _names(self, crossroads: Mapping[str, Crossroad], paths: Mapping[str, Path]) -> None:
+        owners: dict[str, tuple[str, KeyPath]] = {}
+        for name in crossroads:
+            owners[name] = ("crossroad", ("crossroads", name))
+        for name in self.doc["paths"]:
+            self._claim(owners, name, "path", ("paths", name))
+        for name in paths:
+            for direction in (1, 2):
+                self._claim(
+                    owners, f"{name}{direction}", f"directed path of {name!r}", ("paths", name)
+                )
+        for name in self.doc.get("stations", {}):
+            self._claim(owners, name, "station", ("stations", name))
+
+    def _claim(
+        self, owners: dict[str, tuple[str, KeyPath]], name: str, kind: str, where: KeyPath
+    ) -> None:
+        if name in owners:
+            other_kind, other_where = owners[name]
+            line = self.loc.span(other_where, key=True).line
+            self.error(
+                "M209",
+                f"the name {name!r} of a {kind} is already that of a {other_kind} (line {line})",
+                where,
+                "missions refer to crossroads, paths, directed paths and stations by name; "
+                "names must be unique",
+                key=True,
+            )
+        else:
+            owners[name] = (kind, where)
+
+    def _stations(self, crossroads: Mapping[str, Crossroad]) -> dict[str, str]:
+        stations: dict[str, str] = {}
+        for name, crossroad in self.doc.get("stations", {}).items():
+            if crossroad not in crossroads:
+                self.error(
+                    "M210",
+                    f"station {name!r} is on unknown crossroad {crossroad!r}",
+                    ("stations", name),
+                    _did_you_mean(crossroad, crossroads),
+                )
+            else:
+                stations[name] = crossroad
+        return stations
+
+    # -- reliability -------------------------------------------------------------
+
+    def _reliability(
+        self, raw: Mapping[str, Any] | None, where: KeyPath
+    ) -> ReliabilityTable | None:
+        if raw is None:
+            return None
+        table: dict[Action, dict[Turn, float]] = {}
+        for action_word, column in raw.items():
+            total = sum(float(v) for v in column.values())
+            if abs(total - 1.0) > SUM_TOLERANCE:
+                self.error(
+                    "M204",
+                    f"{'.'.join(map(str, where))}.{action_word}: "
+                    f"probabilities sum to {total:.6g}, not 1",
+                    (*where, action_word),
+                    "p(back) + p(left) + p(straight) + p(right) must be 1 for each action",
+                )
+            table[Action.from_word(action_word)] = {Turn(t): float(p) for t, p in column.items()}
+        return freeze_table(table)
+
+    def _overrides(self, base: ReliabilityTable) -> dict[str, ReliabilityTable]:
+        overrides: dict[str, ReliabilityTable] = {}
+        for name, raw in self.doc["crossroads"].items():
+            if "reliability" not in raw:
+                continue
+            partial = self._reliability(raw["reliability"], ("crossroads", name, "reliability"))
+            if partial is not None:
+                overrides[name] = freeze_table({**base, **partial})
+        return overrides
+
+    # -- geometry ----------------------------------------------------------------
+
+    def _geometry(
+        self, crossroads: Mapping[str, Crossroad], paths: Mapping[str, Path]
+    ) -> dict[str, tuple[Point, ...]]:
+        geometry: dict[str, tuple[Point, ...]] = {}
+        for name, path in paths.items():
+            raw = self.doc["paths"][name].get("geometry")
+            where: KeyPath = ("paths", name, "geometry") if raw else ("paths", name)
+            lines: dict[int, tuple[Point, ...]] = {}
+            recorded = False
+            if raw is None:
+                derived = _derive(crossroads, path)
+                if derived is None:
+                    self.error(
+                        "M211",
+                        f"path {name!r}: its geometry cannot be derived"
+                        + (
+                            " (a loop)"
+                            if path.is_loop
+                            else ": the two branches do not point at each other"
+                        ),
+                        ("paths", name),
+                        "give `geometry: {points: [...]}` from the `from` to the `to` crossroad",
+                        key=True,
+                    )
+                    continue
+                lines[1] = derived
+            elif "points" in raw:
+                lines[1] = tuple((float(p["x"]), float(p["y"])) for p in raw["points"])
+            elif "directed" in raw:
+                lines.update(self._directed(name, raw["directed"], where))
+            else:
+                recorded = True
+                lines.update(self._recordings(name, path, crossroads, raw["recordings"], where))
+            if not lines:
+                continue
+            if 1 not in lines:
+                lines[1] = lines[2][::-1]
+            if 2 not in lines:
+                lines[2] = lines[1][::-1]
+            for direction, (dep, arr) in ((1, (path.start, path.end)), (2, (path.end, path.start))):
+                dname = f"{name}{direction}"
+                line = _dedupe(lines[direction])
+                if len(line) < 2:
+                    self.error("M211", f"{dname}: geometry has no length", where)
+                    continue
+                self._check_line(
+                    dname,
+                    line,
+                    crossroads[dep.crossroad],
+                    dep.branch,
+                    crossroads[arr.crossroad],
+                    arr.branch,
+                    where,
+                    recorded,
+                )
+                geometry[dname] = line
+        return geometry
+
+    def _directed(
+        self, name: str, raw: Mapping[str, Any], where: KeyPath
+    ) -> dict[int, tuple[Point, ...]]:
+        out: dict[int, tuple[Point, ...]] = {}
+        for dname, points in raw.items():
+            direction = _direction(name, dname)
+            if direction is None:
+                self.error(
+                    "M213",
+                    f"path {name!r}: {dname!r} is not one of its directed paths",
+                    (*where, "directed", dname),
+                    f"use {name}1 (from -> to) or {name}2 (to -> from)",
+                    key=True,
+                )
+                continue
+            out[direction] = tuple((float(p["x"]), float(p["y"])) for p in points)
+        return out
+
+    def _recordings(
+        self,
+        name: str,
+        path: Path,
+        crossroads: Mapping[str, Crossroad],
+        raw: Mapping[str, str],
+        where: KeyPath,
+    ) -> dict[int, tuple[Point, ...]]:
+        base = os.path.dirname(os.path.abspath(self.loc.file))
+        out: dict[int, tuple[Point, ...]] = {}
+        for dname, rel in raw.items():
+            direction = _direction(name, dname)
+            if direction is None:
+                self.error(
+                    "M213",
+                    f"path {name!r}: {dname!r} is not one of its directed paths",
+                    (*where, "recordings", dname),
+                    f"use {name}1 (from -> to) or {name}2 (to -> from)",
+                    key=True,
+                )
+                continue
+            csv_file = rel if os.path.isabs(rel) else os.path.join(base, rel)
+            try:
+                samples = read_recording(csv_file)
+            except RoombaDslError as exc:
+                self.error(
+                    "M212",
+                    f"recording of {dname}: {exc}",
+                    (*where, "recordings", dname),
+                    "record it again with `roomba-dsl record`",
+                )
+                continue
+            dep = path.start if direction == 1 else path.end
+            out[direction] = place_recording(samples[:, 1:3], crossroads[dep.crossroad], dep.branch)
+        return out
+
+    def _check_line(
+        self,
+        dname: str,
+        line: tuple[Point, ...],
+        dep: Crossroad,
+        dep_branch: Branch,
+        arr: Crossroad,
+        arr_branch: Branch,
+        where: KeyPath,
+        recorded: bool,
+    ) -> None:
+        length = sum(math.dist(a, b) for a, b in itertools.pairwise(line))
+        for label, point, crossroad, tol in (
+            ("starts", line[0], dep, END_TOLERANCE_M),
+            (
+                "ends",
+                line[-1],
+                arr,
+                END_TOLERANCE_M + (RECORDED_END_TOLERANCE * length if recorded else 0),
+            ),
+        ):
+            off = math.dist(point, crossroad.position)
+            if off > tol:
+                self.error(
+                    "M206",
+                    f"{dname} {label} {off:.2f} m from crossroad {crossroad.name} "
+                    f"(at {crossroad.x_m:g}, {crossroad.y_m:g}); at most {tol:.2f} m allowed",
+                    where,
+                    "a directed path's geometry runs from its departure to its arrival crossroad",
+                )
+        start = _heading(line, from_end=False)
+        end = _heading(line, from_end=True)
+        for label, got, want, branch, at in (
+            ("leaves", start, dep_branch.heading_rad, dep_branch, dep.name),
+            ("arrives", end, arr_branch.heading_rad + math.pi, arr_branch, arr.name),
+        ):
+            diff = abs((got - want + math.pi) % (2 * math.pi) - math.pi)
+            if math.degrees(diff) > HEADING_TOLERANCE_DEG:
+                self.error(
+                    "M207",
+                    f"{dname} {label} {at} heading {math.degrees(got) % 360:.0f} deg, "
+                    f"but its "
+                    f"branch {branch.name} means {math.degrees(want) % 360:.0f} deg",
+                    where,
+                    "E is 0 deg (+x), N 90, W 180, S 270; check the branch or the points' order",
+                )
+
+    def _reachable(self, crossroads: Mapping[str, Crossroad], paths: Mapping[str, Path]) -> None:
+        if len(crossroads) < 2:
+            return
+        neighbours: dict[str, set[str]] = {c: set() for c in crossroads}
+        for path in paths.values():
+            neighbours[path.start.crossroad].add(path.end.crossroad)
+            neighbours[path.end.crossroad].add(path.start.crossroad)
+        components: list[set[str]] = []
+        seen: set[str] = set()
+        for root in crossroads:
+            if root in seen:
+                continue
+            component = {root}
+            stack = [root]
+            while stack:
+                for nxt in neighbours[stack.pop()]:
+                    if nxt not in component:
+                        component.add(nxt)
+                        stack.append(nxt)
+            seen |= component
+            components.append(component)
+        if len(components) == 1:
+            return
+        main = max(components, key=len)
+        for component in components:
+            if component is main:
+                continue
+            for name in sorted(component):
+                self.error(
+                    "M208",
+                    f"crossroad {name!r} cannot be reached from crossroad {min(main)!r}",
+                    ("crossroads", name),
+                    "join it to the rest with a path, or remove it",
+                    key=True,
+                )
+
+    # -- reverse transitions -----------------------------------------------------
+
+    def _reverse_transitions(self, built: Map) -> None:
+        declared = self.doc.get("reverse_transitions")
+        if not declared:
+            return
+        derived = built.reverse_transitions()
+        for turn_word, column in declared.items():
+            turn = Turn(turn_word)
+            for dname, arrived in column.items():
+                where = ("reverse_transitions", turn_word, dname)
+                if dname not in built.directed_paths:
+                    self.error(
+                        "M213",
+                        f"reverse_transitions.{turn_word}: unknown directed path {dname!r}",
+                        where,
+                        _did_you_mean(dname, built.directed_paths),
+                        key=True,
+                    )
+                    continue
+                want = derived[turn][dname]
+                if arrived != want:
+                    shown = "no path" if want is None else repr(want)
+                    self.error(
+                        "M203",
+                        f"reverse_transitions.{turn_word}.{dname} is {arrived!r}, but the "
+                        f"topology gives {shown}",
+                        where,
+                        f"to depart on {dname} after turning {turn_word}, the robot arrives on "
+                        f"{shown}; fix the cell or the branches",
+                    )
+
+
+def _direction(path: str, directed: str) -> int | None:
+    if directed == f"{path}1":
+        return 1
+    if directed == f"{path}2":
+        return 2
+    return None
+
+
+def _dedupe(line: Iterable[Point]) -> tuple[Point, ...]:
+    out: list[Point] = []
+    for point in line:
+        if not out or math.dist(out[-1], point) > 1e-9:
+            out.append(point)
+    return tuple(out)
+
+
+def _heading(line: tuple[Point, ...], *, from_end: bool) -> float:
+    """Heading (radians) over the first (or last) HEADING_PROBE_M of a polyline."""
+    points = line[::-1] if from_end else line
+    anchor = points[0]
+    target = points[1]
+    travelled = 0.0
+    for a, b in itertools.pairwise(points):
+        travelled += math.dist(a, b)
+        target = b
+        if travelled >= HEADING_PROBE_M:
+            break
+    dx, dy = target[0] - anchor[0], target[1] - anchor[1]
+    heading = math.atan2(dy, dx)
+    return heading + math.pi if from_end else heading
+
+
+def _derive(crossroads: Mapping[str, Crossroad], path: Path) -> tuple[Point, ...] | None:
+    """Straight line, or one right-angle corner, from the branches; None if neither fits.
+
+    Plain floats, not numpy: this runs once per path of a 10,000-crossroad map.
+    """
+    if path.is_loop:
+        return None
+    x0, y0 = crossroads[path.start.crossroad].position
+    x1, y1 = crossroads[path.end.crossroad].position
+    ux, uy = path.start.branch.unit
+    wx, wy = path.end.branch.unit
+    dx, dy = x1 - x0, y1 - y0
+    if ux * wx + uy * wy < -0.5:  # branches face each other: one straight line
+        along = dx * ux + dy * uy
+        across = abs(ux * dy - uy * dx)
+        return ((x0, y0), (x1, y1)) if along > 0 and across < 1e-6 else None
+    # (x0, y0) + s*u == (x1, y1) + t*w with s, t > 0 (perpendicular branches)
+    det = -ux * wy + uy * wx
+    if abs(det) < 1e-9:
+        return None
+    s = (-dx * wy + dy * wx) / det
+    t = (ux * dy - uy * dx) / det
+    if s <= 0 or t <= 0:
+        return None
+    return ((x0, y0), (x0 + s * ux, y0 + s * uy), (x1, y1))
+
+
+def place_recording(xy: np.ndarray, crossroad: Crossroad, branch: Branch) -> tuple[Point, ...]:
+    """Move a recorded polyline rigidly to start at ``crossroad`` heading out of ``branch``.
+
+    Recordings are in the odometry frame of the drive that made them; the heading
+    is taken over the first HEADING_PROBE_M so a wobble at the start does not tilt it.
+    """
+    points = xy - xy[0]
+    line = tuple((float(x), float(y)) for x, y in points)
+    heading = _heading(_dedupe(line), from_end=False) if len(_dedupe(line)) > 1 else 0.0
+    angle = branch.heading_rad - heading
+    c, s = math.cos(angle), math.sin(angle)
+    rotated = points @ np.array([[c, s], [-s, c]])
+    placed = rotated + np.array(crossroad.position)
+    return tuple((float(x), float(y)) for x, y in placed)
