@@ -10,7 +10,8 @@ yaml, lark, serial) are translated at the edge that calls the foreign code, with
     ├── DiagnosticsError                  1  one or more Diagnostics with spans
     │   ├── MapError                         the map file is wrong
     │   ├── MissionSyntaxError               the mission does not parse
-    │   └── MissionError                     the mission does not fit the map
+    │   ├── MissionError                     the mission does not fit the map
+    │   └── ScenarioError                    a virtual-robot scenario file is wrong
     ├── PlanError                         1  no route (goal unreachable, avoided away)
     ├── TripLogError                      1  a trip log or recording is malformed
     └── RobotError                        1  the robot or its link failed at run time
@@ -111,6 +112,10 @@ class MissionSyntaxError(DiagnosticsError):
 
 class MissionError(DiagnosticsError):
     """The mission parses but does not fit the map."""
+
+
+class ScenarioError(DiagnosticsError):
+    """A scenario file for the virtual Roomba (obstacles, faults) is wrong."""
 
 
 class PlanError(RoombaDslError):
