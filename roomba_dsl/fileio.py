@@ -6,6 +6,8 @@ import contextlib
 import os
 import tempfile
 
+from roomba_dsl.errors import UsageError
+
 
 def write_text_atomic(path: str, text: str) -> None:
     """Write ``text`` to ``path`` atomically.
@@ -44,3 +46,35 @@ def write_bytes_atomic(path: str, data: bytes) -> None:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def read_input_bytes(path: str, what: str, limit: int | None = None) -> bytes:
+    """Read an input file, mapping OS errors to a UsageError that names it.
+
+    Args:
+        what: what the file is, for the message ("map file", "mission", ...).
+        limit: read at most this many bytes (callers check for "too large").
+    Raises:
+        UsageError: missing, a folder, or unreadable.
+    """
+    try:
+        with open(path, "rb") as handle:
+            return handle.read(-1 if limit is None else limit)
+    except FileNotFoundError as exc:
+        raise UsageError(f"{path}: no such {what}") from exc
+    except IsADirectoryError as exc:
+        raise UsageError(f"{path}: is a folder, not a {what}") from exc
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read {what}: {exc.strerror or exc}") from exc
+
+
+def read_input_text(path: str, what: str, limit: int | None = None) -> str:
+    """Like :func:`read_input_bytes`, decoded as UTF-8 (a UsageError if it is not)."""
+    data = read_input_bytes(path, what, limit)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise UsageError(
+            f"{path}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})",
+            hint=f"is this really a {what}?",
+        ) from exc

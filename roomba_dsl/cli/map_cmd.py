@@ -1,10 +1,139 @@
-"""Commands of this area (filled in by its issue)."""
+"""Map commands: `validate`, `schema map`, `map transitions`, `map plot`, `map generate`."""
 
 from __future__ import annotations
 
+import argparse
+import json
+import re
+import sys
 from typing import Any
+
+from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
+from roomba_dsl.errors import Diagnostic, UsageError
+from roomba_dsl.fileio import write_text_atomic
+from roomba_dsl.map.generate import generate_grid
+from roomba_dsl.map.load import load_map, validate_map
+from roomba_dsl.map.model import Turn
+from roomba_dsl.map.schema import schema_text
+from roomba_dsl.map.yamlio import dump_yaml
 
 
 def register(top: Any, groups: dict[str, Any]) -> None:
-    """Add this module's sub-commands to the parser."""
-    del top, groups
+    """Add the map commands."""
+    p = top.add_parser(
+        "validate",
+        help="check map files and report every problem",
+        description="Check map files (schema and semantics); report every problem with "
+        "file:line:column. Exit 0 valid, 1 invalid, 2 unreadable.",
+    )
+    p.add_argument("maps", nargs="+", metavar="MAP", help="map YAML files")
+    p.add_argument("--json", action="store_true", help="print the diagnostics as JSON")
+    p.set_defaults(handler=_validate)
+
+    p = groups["schema"].add_parser("map", help="print the map file's JSON Schema")
+    p.set_defaults(handler=_schema)
+
+    p = groups["map"].add_parser(
+        "transitions", help="print the reverse-transition table (paper Table 2)"
+    )
+    p.add_argument("map", metavar="MAP")
+    p.add_argument("--json", action="store_true", help="print {turn: {directed path: arrived on}}")
+    p.set_defaults(handler=_transitions)
+
+    p = groups["map"].add_parser("plot", help="draw the map to a PNG or SVG file")
+    p.add_argument("map", metavar="MAP")
+    p.add_argument("--out", required=True, metavar="FILE", help="FILE.png or FILE.svg")
+    p.set_defaults(handler=_plot)
+
+    p = groups["map"].add_parser("generate", help="write a synthetic warehouse grid map")
+    p.add_argument("--grid", required=True, metavar="ROWSxCOLS", help="e.g. 10x10")
+    p.add_argument("--seed", type=int, default=0, help="seed for the spacings (default 0)")
+    p.add_argument("--out", required=True, metavar="FILE", help="the map YAML file to write")
+    p.set_defaults(handler=_generate)
+
+
+def _validate(args: argparse.Namespace) -> int:
+    every: list[Diagnostic] = []
+    unreadable = False
+    for file in args.maps:
+        try:
+            diags = validate_map(file)
+        except UsageError as exc:
+            unreadable = True
+            diags = [Diagnostic("M000", str(exc))]
+        every.extend(diags)
+        if not args.json:
+            if diags:
+                print_diagnostics(diags)
+            else:
+                print(f"{file}: ok")
+    if args.json:
+        print(diagnostics_json(every))
+    if unreadable:
+        return 2
+    if every:
+        if not args.json:
+            files = len({d.span.file for d in every if d.span})
+            print(f"{len(every)} problem(s) in {files} file(s)", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _schema(args: argparse.Namespace) -> int:
+    sys.stdout.write(schema_text())
+    return 0
+
+
+def _transitions(args: argparse.Namespace) -> int:
+    the_map = load_map(args.map)
+    table = the_map.reverse_transitions()
+    if args.json:
+        print(json.dumps({turn.value: col for turn, col in table.items()}, indent=2))
+        return 0
+    names = sorted(the_map.directed_paths, key=lambda n: (the_map.directed_paths[n].direction, n))
+    labels = {
+        Turn.BACK: "S1 (back)",
+        Turn.LEFT: "S2 (left)",
+        Turn.STRAIGHT: "S3 (straight)",
+        Turn.RIGHT: "S4 (right)",
+    }
+    width = max(3, *(len(n) for n in names)) + 1
+    first = max(len(v) for v in labels.values()) + 1
+    print(" " * first + "".join(n.rjust(width) for n in names))
+    for turn in Turn:
+        cells = "".join((table[turn][n] or "-").rjust(width) for n in names)
+        print(labels[turn].ljust(first) + cells)
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    try:
+        from roomba_dsl.viz.map_plot import plot_map
+    except ImportError as exc:
+        raise UsageError(
+            "plotting needs matplotlib", hint="pip install 'roomba-dsl[plot]'"
+        ) from exc
+    the_map = load_map(args.map)
+    plot_map(the_map, args.out)
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _generate(args: argparse.Namespace) -> int:
+    match = re.fullmatch(r"(\d+)x(\d+)", args.grid)
+    if not match:
+        raise UsageError(f"--grid {args.grid!r}: expected ROWSxCOLS", hint="e.g. --grid 10x10")
+    rows, cols = int(match[1]), int(match[2])
+    if rows * cols < 2 or rows > 1000 or cols > 1000:
+        raise UsageError(f"--grid {args.grid}: between 1x2 and 1000x1000 crossroads")
+    header = (
+        "# yaml-language-server: $schema=map.schema.json\n"
+        f"# Generated by `roomba-dsl map generate --grid {rows}x{cols} --seed {args.seed}`.\n"
+    )
+    text = dump_yaml(generate_grid(rows, cols, seed=args.seed), header=header)
+    try:
+        write_text_atomic(args.out, text)
+    except OSError as exc:
+        raise UsageError(f"{args.out}: cannot write: {exc.strerror or exc}") from exc
+    print(f"wrote {args.out} ({rows * cols} crossroads)")
+    return 0

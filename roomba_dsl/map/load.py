@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from roomba_dsl.errors import Diagnostic, MapError, RoombaDslError, Span, UsageError
+from roomba_dsl.errors import Diagnostic, MapError, RoombaDslError, Span
+from roomba_dsl.fileio import read_input_bytes
 from roomba_dsl.map.model import (
     PAPER_RELIABILITY,
     Action,
@@ -65,15 +66,7 @@ def load_map(file: str) -> Map:
         UsageError: the file cannot be read.
         MapError: the map is wrong; carries every diagnostic found.
     """
-    try:
-        with open(file, "rb") as handle:
-            data = handle.read(MAX_BYTES + 1)
-    except FileNotFoundError as exc:
-        raise UsageError(f"{file}: no such map file") from exc
-    except IsADirectoryError as exc:
-        raise UsageError(f"{file}: is a folder, not a map file") from exc
-    except OSError as exc:
-        raise UsageError(f"{file}: cannot read: {exc.strerror or exc}") from exc
+    data = read_input_bytes(file, "map file", limit=MAX_BYTES + 1)
     return load_map_bytes(file, data)
 
 
@@ -222,12 +215,12 @@ class _Checker:
         for name in crossroads:
             owners[name] = ("crossroad", ("crossroads", name))
         for name in self.doc["paths"]:
+            # In document order, so a clash points at the later of the two names.
             self._claim(owners, name, "path", ("paths", name))
-        for name in paths:
-            for direction in (1, 2):
-                self._claim(
-                    owners, f"{name}{direction}", f"directed path of {name!r}", ("paths", name)
-                )
+            if name in paths:
+                for direction in (1, 2):
+                    dname = f"{name}{direction}"
+                    self._claim(owners, dname, f"directed path of {name!r}", ("paths", name))
         for name in self.doc.get("stations", {}):
             self._claim(owners, name, "station", ("stations", name))
 
@@ -334,11 +327,15 @@ class _Checker:
                 lines[1] = lines[2][::-1]
             if 2 not in lines:
                 lines[2] = lines[1][::-1]
+            shared = raw is None or "points" in raw  # direction 2 is direction 1 reversed
             for direction, (dep, arr) in ((1, (path.start, path.end)), (2, (path.end, path.start))):
                 dname = f"{name}{direction}"
                 line = _dedupe(lines[direction])
                 if len(line) < 2:
                     self.error("M211", f"{dname}: geometry has no length", where)
+                    continue
+                geometry[dname] = line
+                if shared and direction == 2:
                     continue
                 self._check_line(
                     dname,
@@ -350,7 +347,6 @@ class _Checker:
                     where,
                     recorded,
                 )
-                geometry[dname] = line
         return geometry
 
     def _directed(
@@ -392,7 +388,7 @@ class _Checker:
                     key=True,
                 )
                 continue
-            csv_file = rel if os.path.isabs(rel) else os.path.join(base, rel)
+            csv_file = rel if os.path.isabs(rel) else os.path.relpath(os.path.join(base, rel))
             try:
                 samples = read_recording(csv_file)
             except RoombaDslError as exc:
@@ -455,8 +451,8 @@ class _Checker:
                 )
 
     def _reachable(self, crossroads: Mapping[str, Crossroad], paths: Mapping[str, Path]) -> None:
-        if len(crossroads) < 2:
-            return
+        if len(crossroads) < 2 or any(d.code in ("M201", "M202") for d in self.diags):
+            return  # a path dropped for a bad end would only cascade into M208s
         neighbours: dict[str, set[str]] = {c: set() for c in crossroads}
         for path in paths.values():
             neighbours[path.start.crossroad].add(path.end.crossroad)

@@ -126,7 +126,7 @@ def _diagnose(located: Located, error: jsonschema.ValidationError) -> list[Diagn
         return [
             Diagnostic(
                 "M105",
-                f"unsupported map format version {_describe(error.instance)}",
+                f"unsupported map format version {error.instance!r}",
                 span,
                 "this roomba-dsl reads `version: 1`",
             )

@@ -1,0 +1,1 @@
+"""Plots (matplotlib): the only package that imports matplotlib."""

@@ -1,0 +1,114 @@
+"""Drawing a map: crossroads, paths with direction arrows and names, branches, stations."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from roomba_dsl.map.model import Map
+from roomba_dsl.viz.figure import save_figure
+
+LABEL_LIMIT = 400
+"""Above this many crossroads, names would be unreadable: draw lines only."""
+
+
+def draw_map(ax: Axes, the_map: Map, *, labels: bool = True) -> None:
+    """Draw ``the_map`` on ``ax`` (used by the map plot and the trip plots)."""
+    crossroads = the_map.crossroads
+    labels = labels and len(crossroads) <= LABEL_LIMIT
+    for path in the_map.paths.values():
+        line = np.asarray(the_map.directed_paths[f"{path.name}1"].geometry)
+        ax.plot(line[:, 0], line[:, 1], color="0.55", lw=2.2, solid_capstyle="round", zorder=1)
+        if not labels:
+            continue
+        # Arrow and name 40% along direction 1 (the middle of a loop is a corner).
+        seg = np.diff(line, axis=0)
+        lengths = np.hypot(seg[:, 0], seg[:, 1])
+        half = lengths.sum() * 0.4
+        i = int(np.searchsorted(np.cumsum(lengths), half))
+        i = min(i, len(seg) - 1)
+        before = lengths[:i].sum()
+        frac = (half - before) / lengths[i] if lengths[i] else 0.0
+        mid = line[i] + frac * seg[i]
+        direction = seg[i] / (lengths[i] or 1.0)
+        ax.annotate(
+            "",
+            xy=mid + 0.12 * direction,
+            xytext=mid - 0.12 * direction,
+            arrowprops={"arrowstyle": "-|>", "color": "tab:blue", "lw": 1.5},
+            zorder=3,
+        )
+        normal = np.array([-direction[1], direction[0]])
+        label_at = mid + 0.15 * normal
+        ax.text(
+            float(label_at[0]),
+            float(label_at[1]),
+            f"{path.name}  ({path.name}1 →)",
+            fontsize=7,
+            color="tab:blue",
+            ha="center" if abs(normal[0]) < 0.5 else ("left" if normal[0] > 0 else "right"),
+            va="center",
+            zorder=4,
+        )
+    xs = [c.x_m for c in crossroads.values()]
+    ys = [c.y_m for c in crossroads.values()]
+    ax.scatter(xs, ys, s=220 if labels else 6, color="black", zorder=5)
+    if labels:
+        station_at: dict[str, list[str]] = {}
+        for station, at in the_map.stations.items():
+            station_at.setdefault(at, []).append(station)
+        for c in crossroads.values():
+            ax.text(
+                c.x_m,
+                c.y_m,
+                c.name,
+                color="white",
+                fontsize=6,
+                ha="center",
+                va="center",
+                weight="bold",
+                zorder=6,
+            )
+            for branch in the_map.branches(c.name):
+                ux, uy = branch.unit
+                ax.text(
+                    c.x_m + 0.3 * ux,
+                    c.y_m + 0.3 * uy,
+                    branch.name,
+                    fontsize=6,
+                    color="tab:red",
+                    ha="center",
+                    va="center",
+                    zorder=6,
+                )
+            if c.name in station_at:
+                ax.annotate(
+                    ", ".join(sorted(station_at[c.name])),
+                    (c.x_m, c.y_m),
+                    xytext=(10, 10),
+                    textcoords="offset points",
+                    fontsize=8,
+                    color="darkgreen",
+                    bbox={"boxstyle": "round", "fc": "honeydew", "ec": "darkgreen"},
+                    zorder=7,
+                )
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+
+
+def plot_map(the_map: Map, out: str) -> None:
+    """Draw ``the_map`` into the picture file ``out`` (.png or .svg)."""
+    span_x = np.ptp([c.x_m for c in the_map.crossroads.values()]) + 2
+    span_y = np.ptp([c.y_m for c in the_map.crossroads.values()]) + 2
+    scale = min(14.0 / max(span_x, span_y), 2.0)
+    figure = Figure(figsize=(max(4.0, span_x * scale), max(4.0, span_y * scale)))
+    ax = figure.add_subplot()
+    draw_map(ax, the_map)
+    ax.set_title(
+        f"{the_map.name}: {len(the_map.crossroads)} crossroads, "
+        f"{len(the_map.paths)} paths (branch letters in red)"
+    )
+    save_figure(figure, out)

@@ -1,0 +1,15 @@
+version: 1
+crossroads:
+  A: {x: 0.0, y: 0.0}
+  B: {x: 2.0, y: 0.0}
+paths:
+  a:
+    from: A.E
+    to: B.W
+    geometry:
+      points: [{x: 0.0, y: 0.0}, {x: 1.0, y: 0.0}, {x: 1.0, y: 1.0}]
+  b:
+    from: A.N
+    to: B.N
+    geometry:
+      points: [{x: 0.0, y: 0.0}, {x: 0.0, y: -1.0}, {x: 2.0, y: -1.0}, {x: 2.0, y: 0.0}]

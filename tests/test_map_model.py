@@ -1,0 +1,105 @@
+"""The map model answers topology questions, and answers them like the paper."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from roomba_dsl.map.generate import generate_grid
+from roomba_dsl.map.load import map_from_document
+from roomba_dsl.map.model import Action, Map, Turn
+from tests.conftest import DATA
+
+TABLES = yaml.safe_load((DATA / "paper-tables.yaml").read_text())
+
+
+def test_derived_reverse_transitions_equal_paper_table_2(paper_map: Map) -> None:
+    derived = paper_map.reverse_transitions()
+    for turn_word, column in TABLES["reverse_transitions"].items():
+        for depart_on, arrived_on in column.items():
+            assert derived[Turn(turn_word)][depart_on] == arrived_on, (turn_word, depart_on)
+
+
+def test_paper_map_reliability_is_table_1(paper_map: Map) -> None:
+    for action_word, column in TABLES["reliability"].items():
+        for turn_word, p in column.items():
+            assert paper_map.reliability[Action.from_word(action_word)][Turn(turn_word)] == p
+
+
+def test_paper_map_ends_are_table_3(paper_map: Map) -> None:
+    run = TABLES["localization_run"]
+    for directed, crossroad in zip(run["path_driven"], run["crossroad_reached"], strict=True):
+        assert paper_map.directed_path(directed).destination == crossroad
+
+
+def test_six_forwards_drive_every_path_once_and_return(paper_map: Map) -> None:
+    # The paper's Sec. 5 demonstration: straight on at every crossroad from d2.
+    arrive_on, driven = "d2", []
+    for _ in range(6):
+        nxt = paper_map.depart_for(arrive_on, Turn.STRAIGHT)
+        assert nxt is not None
+        driven.append(nxt.name)
+        arrive_on = nxt.name
+    assert driven == ["a1", "e2", "b2", "f2", "c2", "d2"]
+    assert sorted(paper_map.directed_paths[d].path for d in driven) == list("abcdef")
+
+
+def test_turn_and_depart_for_are_inverse(paper_map: Map) -> None:
+    for arr in paper_map.directed_paths:
+        for dep in paper_map.departing(paper_map.directed_paths[arr].destination):
+            turn = paper_map.turn(arr, dep.name)
+            assert turn is not None
+            assert paper_map.depart_for(arr, turn) == dep
+
+
+def test_turn_is_none_across_crossroads(paper_map: Map) -> None:
+    assert paper_map.turn("a1", "c1") is None  # a1 ends at B, c1 leaves A
+
+
+def test_exits_on_a_four_way_crossing_are_table_1(paper_map: Map) -> None:
+    exits = {e.turn: e for e in paper_map.exits("a1", Action.FORWARD)}
+    assert exits[Turn.STRAIGHT].depart_on.name == "e2"
+    assert exits[Turn.STRAIGHT].p == pytest.approx(0.75)
+    assert not any(e.spread for e in exits.values())
+
+
+def test_missing_turns_spread_in_proportion(warehouse_map: Map) -> None:
+    # A0 is a T-junction (W, E, N): arriving on s1 from the west, right has no branch.
+    exits = {e.turn: e for e in warehouse_map.exits("s1", Action.FORWARD)}
+    assert set(exits) == {Turn.BACK, Turn.LEFT, Turn.STRAIGHT}
+    assert all(e.spread for e in exits.values())
+    present = 0.05 + 0.10 + 0.75
+    assert exits[Turn.STRAIGHT].p == pytest.approx(0.75 / present)
+    assert sum(e.p for e in exits.values()) == pytest.approx(1.0)
+
+
+def test_dead_end_always_turns_back(warehouse_map: Map) -> None:
+    for action in Action:
+        (only,) = warehouse_map.exits("s2", action)  # s2 ends at the store's dead end
+        assert only.turn is Turn.BACK and only.p == 1.0 and only.depart_on.name == "s1"
+
+
+def test_crossroad_override_is_used(warehouse_map: Map) -> None:
+    assert warehouse_map.reliability_at("A2")[Action.LEFT][Turn.LEFT] == 0.60
+    assert warehouse_map.reliability_at("A1")[Action.LEFT][Turn.LEFT] == 0.70
+    # The override replaces only the actions it names.
+    assert warehouse_map.reliability_at("A2")[Action.FORWARD][Turn.STRAIGHT] == 0.75
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(1, 6), st.integers(2, 6), st.integers(0, 10_000))
+def test_generated_grids_are_consistent(rows: int, cols: int, seed: int) -> None:
+    grid = map_from_document(generate_grid(rows, cols, seed=seed))
+    table = grid.reverse_transitions()
+    for name, dp in grid.directed_paths.items():
+        assert math.dist(dp.geometry[0], grid.crossroads[dp.origin].position) < 1e-9
+        for action in Action:
+            exits = grid.exits(name, action)
+            assert sum(e.p for e in exits) == pytest.approx(1.0)
+            for e in exits:
+                assert grid.turn(name, e.depart_on.name) is e.turn
+                assert table[e.turn][e.depart_on.name] == name

@@ -1,0 +1,153 @@
+"""`roomba-dsl validate`: every shipped map is valid; every broken one says exactly why."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from roomba_dsl.cli import main
+from roomba_dsl.errors import MapError, RoombaDslError
+from roomba_dsl.map import load as load_module
+from roomba_dsl.map.load import load_map, load_map_bytes, validate_map
+from tests.conftest import DATA, MAPS
+
+INVALID = sorted((DATA / "maps" / "invalid").glob("*.yaml"))
+SHIPPED = sorted(MAPS.glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_every_shipped_map_is_valid(path: Path) -> None:
+    assert validate_map(str(path)) == []
+
+
+@pytest.mark.parametrize("path", INVALID, ids=lambda p: p.name)
+def test_invalid_map_gives_its_diagnostics(path: Path) -> None:
+    expected = path.with_suffix(".expected").read_text().split("\n")
+    got = [f"{d.code} {d.span.line}:{d.span.column}" for d in validate_map(str(path)) if d.span]
+    assert got == [line for line in expected if line]
+
+
+def test_invalid_folder_covers_every_diagnostic_code() -> None:
+    documented = set(re.findall(r"M\d{3}", load_module.__doc__ or ""))
+    documented |= {"M001", "M002", "M003", "M004", "M101", "M102", "M103", "M104", "M105"}
+    covered = {
+        line.split()[0]
+        for path in INVALID
+        for line in path.with_suffix(".expected").read_text().splitlines()
+        if line
+    }
+    assert documented <= covered, sorted(documented - covered)
+
+
+def test_cli_exit_codes_and_rendering(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["validate", str(MAPS / "paper.yaml")]) == 0
+    bad = DATA / "maps" / "invalid" / "M201-unknown-crossroad.yaml"
+    assert main(["validate", str(bad)]) == 1
+    err = capsys.readouterr().err
+    assert f"{bad}:6:22: error[M201]: path 'a': unknown crossroad 'BB'" in err
+    assert "hint: did you mean 'B'?" in err
+    assert "^~~~" in err  # the caret under the source line
+    assert main(["validate", "no/such/map.yaml"]) == 2
+
+
+def test_cli_json_lists_every_problem(capsys: pytest.CaptureFixture[str]) -> None:
+    bad = DATA / "maps" / "invalid" / "M209-M210-names.yaml"
+    assert main(["validate", "--json", str(bad)]) == 1
+    diags = json.loads(capsys.readouterr().out)
+    assert [d["code"] for d in diags] == ["M209", "M209", "M210"]
+    assert {"severity", "code", "message", "file", "line", "column", "hint"} <= set(diags[0])
+
+
+def test_huge_file_is_refused_quickly(tmp_path: Path) -> None:
+    big = tmp_path / "big.yaml"
+    big.write_bytes(b"version: 1\n" + b"# padding\n" * 5_300_000)  # ~50 MB
+    with pytest.raises(MapError) as info:
+        load_map(str(big))
+    assert info.value.diagnostics[0].code == "M004"
+
+
+@pytest.mark.parametrize(
+    "data",
+    [b"", b"\x00\x01\x02binary", b"\xff\xfe\x00", b"[1, 2", b"- a\n- b\n", b"42", b"---\n---\n"],
+)
+def test_broken_input_is_a_map_error(data: bytes) -> None:
+    with pytest.raises(MapError):
+        load_map_bytes("broken.yaml", data)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.binary(max_size=300))
+def test_random_bytes_only_raise_our_errors(data: bytes) -> None:
+    try:
+        load_map_bytes("random.yaml", data)
+    except RoombaDslError:
+        return  # a clear, located error is the point; anything else fails the test
+
+
+yaml_scalars = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-5, 5),
+    st.floats(-10, 10),
+    st.sampled_from(["A", "B", "A.E", "B.W", "forward", "left", "x", "y", "E", "1", "points"]),
+)
+yaml_values = st.recursive(
+    yaml_scalars,
+    lambda inner: (
+        st.lists(inner, max_size=4)
+        | st.dictionaries(
+            st.sampled_from(
+                [
+                    "version",
+                    "crossroads",
+                    "paths",
+                    "from",
+                    "to",
+                    "x",
+                    "y",
+                    "A",
+                    "B",
+                    "a",
+                    "geometry",
+                    "points",
+                    "reliability",
+                    "forward",
+                    "back",
+                    "stations",
+                    "store",
+                    "reverse_transitions",
+                    "left",
+                    "directed",
+                    "a1",
+                    "recordings",
+                ]
+            ),
+            inner,
+            max_size=5,
+        )
+    ),
+    max_leaves=25,
+)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.dictionaries(
+        st.sampled_from(
+            ["version", "crossroads", "paths", "reliability", "stations", "reverse_transitions"]
+        ),
+        yaml_values,
+    )
+)
+def test_random_yaml_documents_only_raise_our_errors(document: dict[str, object]) -> None:
+    document.setdefault("version", 1)
+    text = json.dumps(document)  # JSON is YAML
+    try:
+        load_map_bytes("random.yaml", text.encode())
+    except RoombaDslError:
+        return
