@@ -886,11 +886,13 @@ class StreamParser:
 
     Args:
         packet_ids: the list the Stream command requested, in order.
+        start_offset: the stream position of the first byte fed (for ``Frame.offset``).
     Raises:
         ValueError: (on construction) an unknown packet id or an empty list.
     """
 
     packet_ids: tuple[int, ...]
+    start_offset: int = 0
     stats: ParserStats = field(default_factory=ParserStats)
     _buffer: bytearray = field(default_factory=bytearray, repr=False)
     _consumed: int = field(default=0, repr=False)
@@ -899,6 +901,7 @@ class StreamParser:
     def __post_init__(self) -> None:
         _check_ids("a stream", self.packet_ids, allow_empty=False)
         self._layout = _layout(tuple(self.packet_ids))
+        self._consumed = self.start_offset
 
     @property
     def frame_length(self) -> int:
@@ -967,3 +970,89 @@ class StreamParser:
         self._consumed += left
         self._buffer.clear()
         return left
+
+
+# -- captures -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class CaptureSegment:
+    """Part of a capture decoded with one packet list (from ``offset`` on)."""
+
+    offset: int
+    packet_ids: tuple[int, ...]
+    frames: tuple[Frame, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Capture:
+    """A decoded capture: its segments, in order, and its size."""
+
+    segments: tuple[CaptureSegment, ...]
+    total_bytes: int
+
+    @property
+    def frames(self) -> tuple[Frame, ...]:
+        return tuple(f for s in self.segments for f in s.frames)
+
+    @property
+    def frame_bytes(self) -> int:
+        return sum(len(s.frames) * frame_length(s.packet_ids) for s in self.segments)
+
+    @property
+    def skipped_bytes(self) -> int:
+        """Bytes that were not part of a valid frame (junk, commands, corrupt frames)."""
+        return self.total_bytes - self.frame_bytes
+
+
+def find_stream_commands(data: bytes) -> list[tuple[int, int, tuple[int, ...]]]:
+    """Places in ``data`` that read as a Stream command: (start, end, packet ids).
+
+    Only candidates: 148, then n >= 1, then n known packet ids whose frame fits the
+    length byte. A 148 inside sensor data can look like one; :func:`decode_capture`
+    keeps only those followed by frames of their list.
+    """
+    out = []
+    pos = data.find(Opcode.STREAM)
+    while pos >= 0:
+        if pos + 1 < len(data):
+            n = data[pos + 1]
+            ids = tuple(data[pos + 2 : pos + 2 + n])
+            if (
+                n >= 1
+                and len(ids) == n
+                and all(is_packet_id(i) for i in ids)
+                and _layout(ids).frame_length - 3 <= 255
+            ):
+                out.append((pos, pos + 2 + n, ids))
+        pos = data.find(Opcode.STREAM, pos + 1)
+    return out
+
+
+def decode_capture(data: bytes, packet_ids: Sequence[int] | None = None) -> Capture:
+    """Every valid stream frame in a captured byte stream.
+
+    With ``packet_ids``, the whole capture is read with that list. Without, the list
+    comes from the Stream commands in the capture (a capture of both directions, as
+    pyserial's ``spy://...?raw`` writes); each applies from where it was sent until
+    the next one. A capture without any yields no segments.
+
+    Raises:
+        ValueError: an unknown packet id in ``packet_ids``.
+    """
+    if packet_ids is not None:
+        parser = StreamParser(tuple(packet_ids))
+        frames = parser.feed(data)
+        return Capture((CaptureSegment(0, tuple(packet_ids), tuple(frames)),), len(data))
+    candidates = find_stream_commands(data)
+    confirmed: list[tuple[int, int, tuple[int, ...]]] = []
+    for i, (start, end, ids) in enumerate(candidates):
+        stop = candidates[i + 1][0] if i + 1 < len(candidates) else len(data)
+        if StreamParser(ids).feed(data[end:stop]):
+            confirmed.append((start, end, ids))
+    segments = []
+    for i, (_, end, ids) in enumerate(confirmed):
+        stop = confirmed[i + 1][0] if i + 1 < len(confirmed) else len(data)
+        parser = StreamParser(ids, start_offset=end)
+        segments.append(CaptureSegment(end, ids, tuple(parser.feed(data[end:stop]))))
+    return Capture(tuple(segments), len(data))
