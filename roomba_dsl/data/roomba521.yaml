@@ -1,0 +1,32 @@
+# Robot profile: the iRobot Roomba 521 of the source paper (shared/paper/PAPER.md) and
+# the iRobot Open Interface figures (shared/OI.md). Every constant odometry, the
+# simulator, the localizer and the line-following controller read comes from a
+# profile like this one; a user profile overrides any subset of these keys.
+version: 1
+name: roomba521
+
+odometry:
+  wheel_base_mm: 235.0            # distance between the wheels (OI spec)
+  wheel_diameter_mm: 72.0         # OI spec
+  counts_per_rev: 508.8           # encoder counts per wheel revolution (OI spec)
+  distance_per_count_mm: 0.444565 # pi * 72.0 / 508.8
+  sample_period_s: 0.015          # sensor packets update every 15 ms
+
+controller:
+  line_threshold: 1900            # bottom IR reading: border between line and floor (paper Sec. 2)
+  sensor_fault_below: 200         # a reading below this is a sensor fault (paper Sec. 2)
+  follow_speed_mm_s: 200.0        # cruise speed along a line
+  correction_dv_mm_s: 40.0        # paper's dv: the wheel on the line side slows, the other speeds up
+  turn_speed_mm_s: 100.0          # wheel speed of a spot turn at a crossroad
+  max_speed_mm_s: 500.0           # OI limit for Drive Direct
+  crossroad_holdoff_s: 1.0        # crossroad detection disabled this long after an action
+  crossroad_holdoff_m: 0.15       # ... and until this far from the crossroad just left
+
+localization:
+  resample_points: 50             # paper Sec. 4
+  scale_min: 0.95                 # bounded scale of the shape alignment
+  scale_max: 1.05
+  tau_m: 0.042                    # likelihood temperature, fitted by benchmarks/bench_localize_fit.py
+  gate_m: 3.55                    # likelihood floor (99th percentile of true-match J), same fit
+  kidnap_p: 0.02                  # probability of being somewhere unexpected, mixed into each prediction
+  lost_entropy_fraction: 0.7      # lost when belief entropy exceeds this fraction of log(N)
