@@ -120,7 +120,7 @@ class VirtualRoomba:
 
     @property
     def time_s(self) -> float:
-        """Simulated time since power-on."""
+        """Simulated time: 15 ms per tick run (`serve` runs none before the first Start)."""
         return self.ticks * PERIOD_S
 
     @property
@@ -555,7 +555,9 @@ def serve(
 ) -> ServeSummary:
     """Run ``device`` on ``endpoint`` until ``stop`` is set or the port closes by a fault.
 
-    Simulated time advances one tick per 15 ms / ``speed`` of ``clock``. Faster than
+    Simulated time advances one tick per 15 ms / ``speed`` of ``clock``, from the
+    client's first Start on (sim: an OI that is Off has nothing to simulate, so a
+    scenario's times do not depend on how long a client takes to open the port). Faster than
     real time, the device also waits while the client is more than
     :data:`BACKLOG_FRAMES` frames behind in reading (where the endpoint can tell), so a
     slow client meets a slower robot rather than a runaway one; if the device itself
@@ -579,6 +581,8 @@ def serve(
                 frame_bytes = oi.frame_length(device.stream_ids) if device.stream_ids else 0
                 if speed > 1 and frame_bytes and endpoint.backlog() > BACKLOG_FRAMES * frame_bytes:
                     due = 0
+                if device.mode is OIMode.OFF:
+                    due = 0  # nothing to simulate before Start: scenario times count from it
                 if due > MAX_BURST_TICKS or due == 0:
                     origin = now - done * tick_wall_s  # let simulated time fall behind
                     due = min(due, MAX_BURST_TICKS)
