@@ -37,6 +37,7 @@ from roomba_dsl.robot.oi import is_packet_id
 from roomba_dsl.sim.floor import FloorParams, Obstacle, point_along
 
 MAX_SCENARIO_BYTES = 1_000_000
+_EPS = 1e-9  # 30 ticks * 0.015 s is 0.44999999999999996 s, and that is 0.45 s
 
 
 class FaultKind(Enum):
@@ -63,8 +64,12 @@ class Fault:
     byte: int | None = None
     """For drop_byte: which byte of the frame is lost (None: the middle one)."""
 
+    def started(self, time_s: float) -> bool:
+        """True from ``from_s`` on (times on the 15 ms tick grid compare exactly)."""
+        return self.from_s <= time_s + _EPS
+
     def active(self, time_s: float) -> bool:
-        return self.from_s <= time_s < self.until_s
+        return self.from_s <= time_s + _EPS < self.until_s
 
 
 @dataclass(frozen=True, slots=True)

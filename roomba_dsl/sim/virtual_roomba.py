@@ -258,7 +258,7 @@ class VirtualRoomba:
         if self.mode is OIMode.PASSIVE and sleep_s is not None and self._idle_s >= sleep_s:
             self._set_mode(OIMode.OFF)  # OI spec: Passive sleeps after 5 minutes idle
             self._streaming = False
-        if any(f.kind is FaultKind.CLOSE_PORT and f.from_s <= time_s for f in faults):
+        if any(f.kind is FaultKind.CLOSE_PORT and f.started(time_s) for f in faults):
             self.closed = True
             return b""
         if not self._streaming:
@@ -269,7 +269,7 @@ class VirtualRoomba:
 
     def _drop_byte(self, frame: bytes, time_s: float, faults: tuple[Fault, ...]) -> bytes:
         for index, fault in enumerate(faults):
-            if fault.kind is FaultKind.DROP_BYTE and fault.from_s <= time_s:
+            if fault.kind is FaultKind.DROP_BYTE and fault.started(time_s):
                 if index in self._dropped:
                     continue
                 self._dropped.add(index)

@@ -1,0 +1,253 @@
+"""The virtual Roomba's device logic, in process: modes, drive, replies, faults, scenarios."""
+
+from __future__ import annotations
+
+import math
+import threading
+from pathlib import Path
+
+import pytest
+
+from roomba_dsl.errors import ScenarioError
+from roomba_dsl.map.load import load_map
+from roomba_dsl.map.model import Map
+from roomba_dsl.robot import oi
+from roomba_dsl.robot.oi import OIMode
+from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim.scenario import Fault, FaultKind, Scenario, load_scenario, scenario_from_bytes
+
+PAPER = str(Path(__file__).resolve().parent.parent / "maps" / "paper.yaml")
+
+
+@pytest.fixture(scope="module")
+def paper() -> Map:
+    return load_map(PAPER)
+
+
+def device(paper: Map, start: str = "A:E", **kw: object) -> vr.VirtualRoomba:
+    return vr.build_device(paper, start, Scenario(**kw))  # type: ignore[arg-type]
+
+
+def send(dev: vr.VirtualRoomba, *commands: oi.Command) -> bytes:
+    return dev.receive(oi.encode_all(commands))
+
+
+def ticks(dev: vr.VirtualRoomba, count: int) -> list[bytes]:
+    return [dev.tick() for _ in range(count)]
+
+
+def test_off_until_start(paper: Map) -> None:
+    dev = device(paper)
+    assert dev.mode is OIMode.OFF
+    assert send(dev, oi.FULL, oi.Sensors(35), oi.DriveDirect(100, 100)) == b""
+    assert send(dev, oi.START, oi.Sensors(35)) == b"\x01"
+
+
+def test_drive_in_passive_is_ignored_and_safe_full_obey(paper: Map) -> None:
+    dev = device(paper)
+    send(dev, oi.START, oi.DriveDirect(100, 100))
+    assert dev.wheels == vr.WheelCommand(0, 0)
+    send(dev, oi.SAFE, oi.DriveDirect(left_mm_s=-50, right_mm_s=120))
+    assert dev.wheels == vr.WheelCommand(-50, 120)
+    send(dev, oi.FULL, oi.Drive(200, oi.SPIN_CW_RADIUS))
+    assert dev.wheels == vr.WheelCommand(200, -200)
+    send(dev, oi.START)  # back to Passive: the motors stop
+    assert dev.wheels == vr.WheelCommand(0, 0)
+
+
+@pytest.mark.parametrize(
+    ("velocity", "radius", "wheels"),
+    [
+        (200, oi.STRAIGHT_RADIUS, (200, 200)),
+        (200, 32767, (200, 200)),
+        (-150, oi.STRAIGHT_RADIUS, (-150, -150)),
+        (100, oi.SPIN_CCW_RADIUS, (-100, 100)),
+        (100, oi.SPIN_CW_RADIUS, (100, -100)),
+        (200, 500, (153, 247)),  # positive radius turns left: the left wheel is slower
+        (200, -500, (247, 153)),
+        (500, 200, (130, 500)),  # the outer wheel is held at 500, the radius kept
+        (800, 30000, (445, 500)),  # out of range: clamped to 500 mm/s and 2000 mm
+    ],
+)
+def test_drive_radius_to_wheel_speeds(velocity: int, radius: int, wheels: tuple[int, int]) -> None:
+    assert vr.drive_to_wheels(velocity, radius) == wheels
+
+
+def test_requested_velocity_packets(paper: Map) -> None:
+    dev = device(paper)
+    send(dev, oi.START, oi.FULL, oi.Drive(-200, 500))
+    reply = send(dev, oi.QueryList((39, 40, 41, 42)))
+    assert oi.decode_reply((39, 40, 41, 42), reply) == {39: -200, 40: 500, 41: -247, 42: -153}
+
+
+def test_sensors_and_query_list_replies_have_spec_sizes(paper: Map) -> None:
+    dev = device(paper)
+    send(dev, oi.START)
+    for pid in [*oi.PACKETS, *oi.GROUPS]:
+        assert len(send(dev, oi.Sensors(pid))) == oi.data_size(pid)
+    assert dev.receive(bytes([142, 102])) == b""  # not a packet: no reply
+    assert len(dev.receive(bytes([149, 3, 7, 102, 29]))) == 3  # unknown ids left out
+
+
+def test_distance_and_angle_reset_when_read(paper: Map) -> None:
+    dev = device(paper, encoders=(0, 0))
+    send(dev, oi.START, oi.FULL, oi.DriveDirect(left_mm_s=-100, right_mm_s=100))
+    ticks(dev, 100)  # 1.5 s: 150 mm each way
+    values = oi.decode_reply((19, 20), send(dev, oi.QueryList((19, 20))))
+    assert values[19] == 0
+    assert values[20] == pytest.approx(math.degrees(300 / 235), abs=1)
+    again = oi.decode_reply((19, 20), send(dev, oi.QueryList((19, 20))))
+    assert again == {19: 0, 20: 0}
+
+
+def test_stream_every_tick_and_pause(paper: Map) -> None:
+    dev = device(paper)
+    send(dev, oi.START, oi.Stream((35, 43)))
+    frames = ticks(dev, 5)
+    assert all(oi.checksum_ok(f) and len(f) == oi.frame_length((35, 43)) for f in frames)
+    send(dev, oi.PauseResume(False))
+    assert ticks(dev, 3) == [b"", b"", b""]
+    assert dev.stream_ids == ()
+    send(dev, oi.PauseResume(True))
+    assert dev.tick() != b""
+    send(dev, oi.Stream(()))  # an empty list stops the stream
+    assert dev.tick() == b""
+    assert dev.frames_sent == 6
+
+
+def test_c2_stop_turns_the_oi_off(paper: Map) -> None:
+    dev = device(paper)
+    send(dev, oi.START, oi.Stream((35,)), oi.Simple(oi.Opcode.STOP))
+    assert dev.mode is OIMode.OFF and dev.tick() == b""
+
+
+def test_safe_mode_falls_back_on_a_wheel_drop(paper: Map) -> None:
+    lift = Fault(FaultKind.WHEEL_DROP, from_s=0.3, until_s=0.6)
+    dev = device(paper, faults=(lift,))
+    send(dev, oi.START, oi.SAFE, oi.DriveDirect(100, 100))
+    ticks(dev, 19)
+    assert dev.mode is OIMode.SAFE
+    ticks(dev, 2)
+    assert dev.mode is OIMode.PASSIVE and dev.wheels == vr.WheelCommand(0, 0)
+
+
+def test_full_mode_ignores_a_wheel_drop(paper: Map) -> None:
+    lift = Fault(FaultKind.WHEEL_DROP, from_s=0.0, until_s=1.0)
+    dev = device(paper, faults=(lift,))
+    send(dev, oi.START, oi.FULL, oi.DriveDirect(100, 100))
+    ticks(dev, 10)
+    assert dev.mode is OIMode.FULL
+    assert dev.values()[7] == 0b1100
+
+
+def test_passive_falls_asleep_after_idle(paper: Map) -> None:
+    dev = device(paper, passive_sleep_s=3.0)
+    send(dev, oi.START, oi.Stream((35,)))
+    ticks(dev, 199)
+    assert dev.mode is OIMode.PASSIVE
+    ticks(dev, 1)
+    assert dev.mode is OIMode.OFF and dev.tick() == b""
+
+
+def test_sensor_zero_and_drop_byte_faults(paper: Map) -> None:
+    faults = (
+        Fault(FaultKind.SENSOR_ZERO, 0.15, 0.3, packets=(29, 44)),
+        Fault(FaultKind.DROP_BYTE, 0.45, byte=0),
+    )
+    dev = device(paper, faults=faults)
+    send(dev, oi.START, oi.Stream((29, 44)))
+    frames = ticks(dev, 40)
+    parser = oi.StreamParser((29, 44))
+    decoded = parser.feed(b"".join(frames))
+    assert len(decoded) == 39
+    assert [f[29] for f in decoded[9:19]] == [0] * 10
+    assert decoded[8][29] > 1000 and decoded[19][29] > 1000
+    assert len(frames[29]) == oi.frame_length((29, 44)) - 1  # at 0.45 s, header dropped
+
+
+def test_close_port_fault(paper: Map) -> None:
+    dev = device(paper, faults=(Fault(FaultKind.CLOSE_PORT, 0.3),))
+    send(dev, oi.START)
+    ticks(dev, 19)
+    assert not dev.closed
+    dev.tick()
+    assert dev.closed
+
+
+def test_virtual_port_runs_in_lock_step(paper: Map) -> None:
+    dev = device(paper)
+    port = vr.VirtualPort(dev)
+    port.write(oi.encode_all([oi.START, oi.Stream((35,))]))
+    assert port.read(100) == oi.encode_frame((35,), {35: 1})
+    assert dev.ticks == 1
+    port.close()
+    with pytest.raises(OSError):
+        port.read(1)
+
+
+def test_served_in_a_thread_over_a_pty(paper: Map) -> None:
+    import os
+    import select
+    import tty
+
+    dev = device(paper)
+    with vr.start_in_thread(dev, speed=20) as running:
+        fd = os.open(running.url, os.O_RDWR | os.O_NOCTTY)
+        try:
+            tty.setraw(fd)
+            os.write(fd, bytes([128, 132, 142, 35]))
+            ready, _, _ = select.select([fd], [], [], 5.0)
+            assert ready and os.read(fd, 1) == b"\x03"
+        finally:
+            os.close(fd)
+    assert running.summary is not None and not running.summary.port_closed
+    assert not any(t.name == "virtual-roomba" and t.is_alive() for t in threading.enumerate())
+
+
+# -- scenario files ------------------------------------------------------------------
+
+
+def test_a_full_scenario_file_reads(paper: Map, tmp_path: Path) -> None:
+    path = tmp_path / "s.yaml"
+    path.write_text(
+        "seed: 7\n"
+        "encoders: {left: 65500, right: 3}\n"
+        "passive_sleep_s: null\n"
+        "floor: {tape_width_m: 0.04, wheel_scale: [1.0, 1.01], floor_scale: 0.95}\n"
+        "obstacles:\n"
+        "  - {x_m: 1.0, y_m: 0.5, radius_m: 0.2}\n"
+        "  - {on: a1, at_m: 1.0, from_s: 2, until_s: 4}\n"
+        "faults:\n"
+        "  - {kind: sensor_zero, packets: [28, 29], from_s: 1, until_s: 2}\n"
+        "  - {kind: close_port, at_s: 9}\n"
+    )
+    s = load_scenario(str(path), paper)
+    assert (s.seed, s.encoders, s.passive_sleep_s) == (7, (65500, 3), None)
+    assert s.floor.tape_width_m == 0.04 and s.floor.wheel_scale == (1.0, 1.01)
+    assert s.obstacles[1].x_m == pytest.approx(1.0) and s.obstacles[1].until_s == 4
+    assert s.faults[0].packets == (28, 29)
+    assert s.faults[1] == Fault(FaultKind.CLOSE_PORT, 9.0)
+
+
+def test_an_empty_scenario_is_the_default(paper: Map) -> None:
+    assert scenario_from_bytes("s.yaml", b"# nothing\n\n", paper) == Scenario()
+
+
+def test_scenario_errors_are_all_reported_with_lines(paper: Map) -> None:
+    text = (
+        b"sead: 1\n"
+        b"obstacles:\n"
+        b"  - {on: z9, at_m: 1}\n"
+        b"  - {radius_m: 0.1}\n"
+        b"faults:\n"
+        b"  - {kind: drop_bytes, at_s: 1}\n"
+        b"  - {kind: sensor_zero, packets: [99]}\n"
+        b"floor: {tape_width_m: -1}\n"
+    )
+    with pytest.raises(ScenarioError) as err:
+        scenario_from_bytes("s.yaml", text, paper)
+    found = [(d.code, d.span.line if d.span else 0, d.hint) for d in err.value.diagnostics]
+    assert ("S001", 1, "did you mean 'seed'?") in found
+    assert [c for c, _, _ in found] == ["S001", "S003", "S004", "S005", "S004", "S002"]
+    assert ("S004", 6, "did you mean 'drop_byte'?") in found
+    assert {line for _, line, _ in found} == {1, 3, 4, 6, 7, 8}
