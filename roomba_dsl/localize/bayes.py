@@ -102,13 +102,17 @@ def logsumexp(log_values: FloatArray) -> float:
 def normalize(log_values: FloatArray) -> tuple[FloatArray, float]:
     """Shift log weights to sum to one; returns them and the log of their old sum.
 
-    A vector without a finite entry comes back unchanged with a non-finite total; the
-    caller decides (see :func:`correct`).
+    The peak is subtracted first, so large log values keep their precision. A vector
+    without a finite entry comes back unchanged with a non-finite total; the caller
+    decides (see :func:`correct`).
     """
-    total = logsumexp(log_values)
-    if not math.isfinite(total):
-        return log_values, total
-    return log_values - total, total
+    peak = float(np.max(log_values))
+    if not math.isfinite(peak):
+        return log_values, peak
+    shifted = log_values - peak
+    rest = math.log(float(np.exp(shifted).sum()))
+    shifted -= rest
+    return shifted, peak + rest
 
 
 def uniform(n: int) -> FloatArray:

@@ -125,6 +125,14 @@ class ReferenceBank:
         )
 
     @classmethod
+    def build_single(
+        cls, geometry: npt.ArrayLike, points: int, name: str = "path"
+    ) -> ReferenceBank:
+        """A bank of one reference polyline (tests, one-off comparisons)."""
+        canon = _canonical(resample(geometry, points))[None]
+        return cls.from_shapes((name,), canon, np.array([path_length(geometry)]))
+
+    @classmethod
     def from_shapes(
         cls, names: tuple[str, ...], canon: FloatArray, lengths_m: FloatArray
     ) -> ReferenceBank:

@@ -1,0 +1,286 @@
+"""The Bayes filter against an independent naive implementation, and its invariants."""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from roomba_dsl.localize.bayes import Localizer, correct, entropy_fraction, normalize, predict
+from roomba_dsl.localize.profile import load_profile, profile_from_values
+from roomba_dsl.localize.synthetic import actions_for_route, drive_route, kidnap_track
+from roomba_dsl.map.generate import generate_grid
+from roomba_dsl.map.load import map_from_document
+from roomba_dsl.map.model import Action, Map
+
+PROFILE = load_profile()
+ACTIONS = tuple(Action)
+
+
+@lru_cache(maxsize=32)
+def _grid(rows: int, cols: int, seed: int) -> Map:
+    return map_from_document(generate_grid(rows, cols, seed=seed))
+
+
+def naive_step(
+    map_: Map,
+    belief: dict[str, float],
+    action: Action | None,
+    likelihood: dict[str, float],
+    kidnap_p: float,
+) -> dict[str, float]:
+    """Eq. 7-9 written out: explicit loops over every pair of states, linear space."""
+    names = list(map_.directed_paths)
+    if action is None:
+        prior = dict(belief)
+    else:
+        prior = dict.fromkeys(names, 0.0)
+        for before in names:
+            for after in names:
+                prior[after] += map_.p_turn(before, action, after) * belief[before]
+        total = sum(prior.values())
+        for name in names:
+            prior[name] = (1.0 - kidnap_p) * prior[name] + kidnap_p * total / len(names)
+    posterior = {name: prior[name] * likelihood[name] for name in names}
+    eta = 1.0 / sum(posterior.values())
+    return {name: p * eta for name, p in posterior.items()}
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    shape=st.sampled_from([(1, 2), (1, 4), (2, 2), (2, 3), (3, 3), (3, 4)]),
+    seed=st.integers(0, 5),
+    kidnap_p=st.sampled_from([0.0, 0.02, 0.3]),
+    data=st.data(),
+)
+def test_filter_matches_the_naive_loops_on_random_maps(
+    shape: tuple[int, int], seed: int, kidnap_p: float, data: st.DataObject
+) -> None:
+    map_ = _grid(*shape, seed)
+    loc = Localizer.build(map_, PROFILE)
+    rng = np.random.default_rng(seed)
+    steps = data.draw(st.lists(st.sampled_from([None, *ACTIONS]), min_size=1, max_size=8))
+    log_b = loc.uniform()
+    naive = {name: 1.0 / loc.size for name in loc.names}
+    for action in steps:
+        log_lik = rng.uniform(-8.0, 0.0, loc.size)
+        prior = log_b if action is None else predict(log_b, loc.transitions[action], kidnap_p)
+        log_b, _, reset = correct(prior, log_lik)
+        naive = naive_step(
+            map_, naive, action, dict(zip(loc.names, np.exp(log_lik), strict=True)), kidnap_p
+        )
+        assert not reset
+        np.testing.assert_allclose(
+            np.exp(log_b), [naive[n] for n in loc.names], rtol=1e-9, atol=1e-12
+        )
+
+
+def test_filter_matches_the_naive_loops_with_real_segments(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    route = ("d1", "c1", "f2", "b1", "e1", "b2")
+    trip, _ = drive_route(
+        paper_map, route, actions_for_route(paper_map, route), np.random.default_rng(2), PROFILE
+    )
+    log_b = loc.initial()
+    naive = {n: 1.0 / loc.size for n in loc.names}
+    for segment in trip.segments:
+        measured = loc.measure(segment.samples)
+        log_b = loc.update(log_b, segment.action, segment.samples).log_belief
+        lik = dict(
+            zip(
+                loc.names,
+                np.exp(measured.log_likelihood - measured.log_likelihood.max()),
+                strict=True,
+            )
+        )
+        naive = naive_step(paper_map, naive, segment.action, lik, PROFILE.localization.kidnap_p)
+        np.testing.assert_allclose(
+            loc.probabilities(log_b), [naive[n] for n in loc.names], rtol=1e-7, atol=1e-12
+        )
+
+
+def test_belief_stays_normalised_and_finite_over_thousands_of_steps(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    rng = np.random.default_rng(0)
+    log_b = loc.uniform()
+    for step in range(3000):
+        # Extreme, spiky and all-tiny likelihoods in turn.
+        kind = step % 3
+        if kind == 0:
+            log_lik = rng.uniform(-5000.0, 0.0, loc.size)
+        elif kind == 1:
+            log_lik = np.full(loc.size, -1e6) + rng.uniform(0, 1e-3, loc.size)
+        else:
+            log_lik = np.where(rng.random(loc.size) < 0.1, 0.0, -700.0)
+        prior = loc.predict(log_b, ACTIONS[step % 4])
+        log_b, evidence, _ = correct(prior, log_lik)
+        assert np.isfinite(log_b).all()
+        assert math.isclose(float(np.exp(log_b).sum()), 1.0, rel_tol=1e-9)
+        assert math.isfinite(evidence)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-1e300, 1e300), min_size=2, max_size=30))
+def test_normalize_never_overflows(values: list[float]) -> None:
+    out, total = normalize(np.array(values))
+    assert math.isfinite(total)
+    assert math.isclose(float(np.exp(out).sum()), 1.0, rel_tol=1e-9)
+
+
+def test_a_segment_that_matches_nothing_is_reported_and_harmless(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    prior = loc.predict(loc.initial("d1"), Action.FORWARD)
+    zigzag = np.column_stack(
+        [np.zeros(40), np.arange(40) * 0.3, np.tile([0.0, 2.0], 20), np.zeros(40)]
+    )
+    estimate = loc.correct(prior, loc.measure(zigzag))
+    assert estimate.unmatched
+    assert not estimate.reset
+    # Every path sits on the floor: the belief is the prediction, unchanged.
+    np.testing.assert_allclose(estimate.log_belief, prior, atol=1e-9)
+
+
+def test_non_finite_samples_do_not_poison_the_belief(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    bad = np.array([[0.0, 0.0, 0.0, 0.0], [1.0, math.nan, 1.0, 0.0], [2.0, 1.0, 1.0, 0.0]])
+    estimate = loc.update(loc.uniform(), Action.LEFT, bad)
+    assert estimate.unmatched
+    assert np.isfinite(estimate.log_belief).all()
+
+
+def test_a_contradicted_prior_resets_to_the_likelihood() -> None:
+    # kidnap_p = 0 and a prior that rules out the only state the measurement allows.
+    log_prior = np.array([0.0, -math.inf, -math.inf])
+    log_lik = np.array([-math.inf, 0.0, -1.0])
+    posterior, evidence, reset = correct(log_prior, log_lik)
+    assert reset and evidence == -math.inf
+    assert np.argmax(posterior) == 1
+    assert math.isclose(float(np.exp(posterior).sum()), 1.0)
+
+
+def test_predict_from_no_belief_starts_over(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    prior = loc.predict(np.full(loc.size, -math.inf), Action.BACK)
+    np.testing.assert_allclose(prior, loc.uniform())
+
+
+def test_lost_is_a_flat_belief(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    assert entropy_fraction(loc.uniform()) == pytest.approx(1.0)
+    assert entropy_fraction(loc.initial("a1")) == 0.0
+    flat = loc.correct(loc.uniform(), loc.measure(np.zeros((2, 4))))
+    assert flat.lost
+    route = ("a1", "e2", "b2")
+    trip, _ = drive_route(
+        paper_map, route, actions_for_route(paper_map, route), np.random.default_rng(0), PROFILE
+    )
+    log_b = loc.uniform()
+    for seg in trip.segments:
+        estimate = loc.update(log_b, seg.action, seg.samples)
+        log_b = estimate.log_belief
+    assert not estimate.lost
+
+
+def test_start_beliefs(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    at_b = loc.probabilities(loc.initial("B"))
+    assert {loc.names[i] for i in np.flatnonzero(at_b)} == {
+        dp.name for dp in paper_map.departing("B")
+    }
+    assert loc.top(loc.initial("workstation"), 4)[0][1] == pytest.approx(
+        0.25
+    )  # station C: 4 branches
+    assert loc.top(loc.initial("c2"), 1) == (("c2", 1.0),)
+    with pytest.raises(KeyError):
+        loc.initial("nowhere")
+
+
+def test_crossroad_belief_sums_the_paths_arriving_there(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    rng = np.random.default_rng(1)
+    log_b, _ = normalize(rng.normal(0, 3, loc.size))
+    p = loc.probabilities(log_b)
+    by_crossroad = dict(zip(loc.crossroads, loc.crossroad_probabilities(log_b), strict=True))
+    for crossroad in paper_map.crossroads:
+        expected = sum(p[loc.index[dp.name]] for dp in paper_map.arriving(crossroad))
+        assert by_crossroad[crossroad] == pytest.approx(expected)
+    top = loc.top(log_b, 3)
+    assert [q for _, q in top] == sorted((q for _, q in top), reverse=True)
+    assert top[0][0] == loc.names[int(np.argmax(p))]
+    assert loc.top_crossroads(log_b, 1)[0][0] == max(by_crossroad, key=lambda c: by_crossroad[c])
+
+
+TABLE3 = ("d1", "c1", "f2", "b1", "e1", "b2", "c2", "a1", "e2", "a2", "d1", "d2")
+
+
+def test_the_papers_run_is_localized_from_step_two(paper_map: Map) -> None:
+    # Paper Table 3 with the calibrated noise: the true path is the most likely one at
+    # every step from step 2 on (benchmarks/paper_run.py reports the full statistics).
+    loc = Localizer.build(paper_map, PROFILE)
+    actions = actions_for_route(paper_map, TABLE3)
+    p_true = []
+    for seed in range(30):
+        trip, _ = drive_route(paper_map, TABLE3, actions, np.random.default_rng(seed), PROFILE)
+        log_b = loc.uniform()
+        row = []
+        for seg, truth in zip(trip.segments, trip.truth, strict=True):
+            log_b = loc.update(log_b, seg.action, seg.samples).log_belief
+            assert seg is trip.segments[0] or loc.top(log_b)[0][0] == truth
+            row.append(loc.probabilities(log_b)[loc.index[truth]])
+        p_true.append(row)
+    assert float(np.mean(np.array(p_true)[:, 1:])) >= 0.95
+
+
+def test_a_kidnapped_robot_is_found_again(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    found_within = []
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        before = ("a1", "e2", "b2", "f2")
+        trip, track = drive_route(
+            paper_map, before, actions_for_route(paper_map, before), rng, PROFILE
+        )
+        log_b = loc.uniform()
+        for seg in trip.segments:
+            log_b = loc.update(log_b, seg.action, seg.samples).log_belief
+        after = ("a2", "d1", "c1", "f1", "b1", "e2")  # put down at B, driving a2 next
+        track = kidnap_track(track, paper_map, after[0], rng)
+        acts = actions_for_route(paper_map, after)
+        trip2, _ = drive_route(
+            paper_map, after, (Action.FORWARD, *acts[1:]), rng, PROFILE, track=track
+        )
+        steps = None
+        for k, (seg, truth) in enumerate(zip(trip2.segments, trip2.truth, strict=True), start=1):
+            log_b = loc.update(log_b, seg.action, seg.samples).log_belief
+            if steps is None and loc.top(log_b)[0][0] == truth:
+                steps = k
+            elif steps is not None and loc.top(log_b)[0][0] != truth:
+                steps = None  # lost it again: count from the last recovery
+        found_within.append(steps if steps is not None else 99)
+    assert np.mean(np.array(found_within) <= 3) >= 0.95
+
+
+def test_kidnap_probability_is_what_lets_it_recover(paper_map: Map) -> None:
+    # The same kidnap without the mixture: the filter sticks with the wrong story longer.
+    stubborn = Localizer.build(
+        paper_map, profile_from_values("no-kidnap", {"localization": {"kidnap_p": 0.0}})
+    )
+    normal = Localizer.build(paper_map, PROFILE)
+    rng = np.random.default_rng(11)
+    before = ("a1", "e2", "b2", "f2")
+    trip, track = drive_route(paper_map, before, actions_for_route(paper_map, before), rng, PROFILE)
+    after = ("d1", "d1", "c1")
+    track = kidnap_track(track, paper_map, "d1", rng)
+    acts = actions_for_route(paper_map, after)
+    trip2, _ = drive_route(paper_map, after, (Action.FORWARD, *acts[1:]), rng, PROFILE, track=track)
+    p_true = {}
+    for name, loc in (("stubborn", stubborn), ("normal", normal)):
+        log_b = loc.uniform()
+        for seg in trip.segments + trip2.segments[:1]:
+            log_b = loc.update(log_b, seg.action, seg.samples).log_belief
+        p_true[name] = float(loc.probabilities(log_b)[loc.index["d1"]])
+    assert p_true["normal"] > 0.5 > p_true["stubborn"]

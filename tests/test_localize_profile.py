@@ -1,0 +1,67 @@
+"""The robot profile: packaged Roomba 521 defaults, partial overrides, clear errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from roomba_dsl.errors import DiagnosticsError, UsageError
+from roomba_dsl.localize.profile import load_profile, profile_from_values
+
+
+def test_packaged_defaults_are_the_roomba_521() -> None:
+    profile = load_profile()
+    assert profile.name == "roomba521"
+    assert profile.odometry.wheel_base_m == pytest.approx(0.235)
+    assert profile.odometry.distance_per_count_m == pytest.approx(0.444565e-3)
+    assert profile.controller.line_threshold == 1900
+    assert profile.controller.sensor_fault_below == 200
+    assert profile.localization.resample_points == 50
+    assert 0 < profile.localization.kidnap_p < 0.1
+
+
+def test_user_profile_overrides_only_what_it_names(tmp_path: Path) -> None:
+    file = tmp_path / "mine.yaml"
+    file.write_text("name: my-roomba\nodometry:\n  wheel_base_mm: 233\n", encoding="utf-8")
+    profile = load_profile(str(file))
+    assert profile.name == "my-roomba"
+    assert profile.odometry.wheel_base_m == pytest.approx(0.233)
+    assert profile.odometry.distance_per_count_mm == pytest.approx(0.444565)
+    assert profile.controller == load_profile().controller
+
+
+def test_every_problem_is_reported_with_its_line(tmp_path: Path) -> None:
+    file = tmp_path / "bad.yaml"
+    file.write_text(
+        "odometry:\n"
+        "  wheel_bse_mm: 233\n"  # typo
+        "  sample_period_s: -1\n"  # out of range
+        "controller:\n"
+        "  line_threshold: high\n"  # not a number
+        "sensors: {}\n",  # unknown section
+        encoding="utf-8",
+    )
+    with pytest.raises(DiagnosticsError) as caught:
+        load_profile(str(file))
+    diags = caught.value.diagnostics
+    assert len(diags) == 4
+    by_line = {d.span.line: d for d in diags if d.span}
+    assert (
+        "wheel_bse_mm" in by_line[2].message and by_line[2].hint == "did you mean 'wheel_base_mm'?"
+    )
+    assert "above 0" in by_line[3].message
+    assert "expected a number" in by_line[5].message
+    assert "unknown section 'sensors'" in by_line[6].message
+
+
+def test_missing_profile_is_a_usage_error(tmp_path: Path) -> None:
+    with pytest.raises(UsageError, match="no such robot profile"):
+        load_profile(str(tmp_path / "none.yaml"))
+
+
+def test_profile_from_values_checks_ranges() -> None:
+    profile = profile_from_values("sweep", {"localization": {"tau_m": 0.5}})
+    assert profile.localization.tau_m == 0.5
+    with pytest.raises(DiagnosticsError, match="kidnap_p"):
+        profile_from_values("bad", {"localization": {"kidnap_p": 1.0}})

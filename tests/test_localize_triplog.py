@@ -1,0 +1,108 @@
+"""Trip logs: round trips, event records, and errors that name the line."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from roomba_dsl.errors import TripLogError, UsageError
+from roomba_dsl.localize.triplog import (
+    Segment,
+    format_trip_log,
+    parse_trip_log,
+    read_trip_log,
+    write_trip_log,
+)
+from roomba_dsl.map.model import Action
+
+ROWS = [[0.0, 0.0, 0.0, 0.0], [1.0, 0.5, 0.0, 0.0]]
+
+
+def _line(**record: object) -> str:
+    return json.dumps(record)
+
+
+finite = st.floats(-1e4, 1e4, allow_nan=False)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    actions=st.lists(st.sampled_from(list(Action)), max_size=5),
+    xy=hnp.arrays(np.float64, st.tuples(st.integers(2, 20), st.just(3)), elements=finite),
+)
+def test_format_then_parse_round_trips(actions: list[Action], xy: np.ndarray) -> None:
+    samples = np.column_stack([np.arange(len(xy)) * 0.015, xy])
+    segments = [Segment(None, samples)] + [Segment(a, samples + 1.0) for a in actions]
+    back = parse_trip_log("t.jsonl", format_trip_log(segments))
+    assert [s.action for s in back] == [s.action for s in segments]
+    for original, parsed in zip(segments, back, strict=True):
+        np.testing.assert_allclose(parsed.samples, original.samples, atol=1e-4)
+
+
+def test_event_records_are_skipped_and_extra_keys_kept() -> None:
+    text = "\n".join(
+        [
+            _line(action=None, samples=ROWS, crossroad="A"),
+            _line(event="obstacle", t=3.0),
+            "",
+            _line(action="left", samples=ROWS),
+        ]
+    )
+    segments = parse_trip_log("t.jsonl", text)
+    assert [s.action for s in segments] == [None, Action.LEFT]
+    assert segments[0].extra == {"crossroad": "A"}
+    assert [s.line for s in segments] == [1, 4]
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("{not json", "t.jsonl:1: not a JSON record"),
+        ("[1, 2]", "t.jsonl:1: a record is a JSON object"),
+        (_line(action="sideways", samples=ROWS), "t.jsonl:1: action 'sideways'"),
+        (
+            _line(action=None, samples=[[0, 0, 0, 0]]),
+            't.jsonl:1: "samples" must be a list of at least two',
+        ),
+        (_line(action=None, samples=[[0, 0, 0], [1, 1, 1]]), "t.jsonl:1: sample 0 is [0, 0, 0]"),
+        (_line(action=None, samples=[[0, 0, 0, 0], [1, "x", 1, 0]]), "t.jsonl:1: sample 1"),
+        (
+            '{"action": null, "samples": [[0, 0, 0, 0], [1, NaN, 0, 0]]}',
+            "t.jsonl:1: not a JSON record",
+        ),
+        (
+            '{"action": null, "samples": [[0, 0, 0, 0], [1e400, 0, 0, 0]]}',
+            "t.jsonl:1: sample 1 is not finite",
+        ),
+        (
+            _line(action=None, samples=[[2, 0, 0, 0], [1, 0, 0, 0]]),
+            "t.jsonl:1: time goes backwards at sample 1",
+        ),
+        (
+            _line(action=None, samples=ROWS) + "\n" + _line(action=None, samples=ROWS),
+            't.jsonl:2: "action" is null',
+        ),
+        (_line(event="start"), "t.jsonl: no segment records"),
+    ],
+)
+def test_malformed_logs_name_the_line(text: str, message: str) -> None:
+    with pytest.raises(TripLogError) as caught:
+        parse_trip_log("t.jsonl", text)
+    assert str(caught.value).startswith(message)
+
+
+def test_files_are_written_and_read(tmp_path: Path) -> None:
+    file = tmp_path / "trip.jsonl"
+    write_trip_log(str(file), [Segment(None, np.array(ROWS)), Segment(Action.BACK, np.array(ROWS))])
+    assert [s.action for s in read_trip_log(str(file))] == [None, Action.BACK]
+    with pytest.raises(UsageError, match="no such trip log"):
+        read_trip_log(str(tmp_path / "missing.jsonl"))
+    (tmp_path / "bin.jsonl").write_bytes(b'{"action": null}\n\xff\xfe')
+    with pytest.raises(TripLogError, match=r"bin\.jsonl:2: not UTF-8"):
+        read_trip_log(str(tmp_path / "bin.jsonl"))

@@ -1,0 +1,137 @@
+"""The shared odometry noise model: determinism, continuity, each error's effect, calibration."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from roomba_dsl.localize.odometry import Pose
+from roomba_dsl.localize.profile import load_profile
+from roomba_dsl.localize.shape import path_length
+from roomba_dsl.localize.synthetic import actions_for_route, drive_route
+from roomba_dsl.map.model import Map
+from roomba_dsl.sim.noise import DEFAULT_NOISE, NoiseModel, Track, drive_segment, prepare_course
+
+PROFILE = load_profile()
+TOUR = ("a1", "e2", "b2", "f2", "c2", "d2")  # six "forward" actions: every path once (paper Sec. 5)
+SQUARE = ((0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0))
+
+
+def test_same_seed_same_samples_other_seed_other_samples() -> None:
+    track = Track(Pose(0.0, 0.0, 0.0))
+    a, ta = drive_segment(SQUARE, track, np.random.default_rng(7), PROFILE)
+    b, tb = drive_segment(SQUARE, track, np.random.default_rng(7), PROFILE)
+    c, _ = drive_segment(SQUARE, track, np.random.default_rng(8), PROFILE)
+    np.testing.assert_array_equal(a, b)
+    assert ta == tb
+    assert not np.array_equal(a, c)
+
+
+def test_noiseless_odometry_retraces_the_reference() -> None:
+    samples, track = drive_segment(
+        SQUARE,
+        Track(Pose(0.0, 0.0, 0.0)),
+        np.random.default_rng(0),
+        PROFILE,
+        NoiseModel.noiseless(),
+    )
+    assert samples.shape[1] == 4
+    np.testing.assert_allclose(samples[-1, 1:3], [0.0, 0.0], atol=1e-9)
+    assert track.pose.phi_rad == pytest.approx(3 * math.pi / 2)  # three left corners
+    assert path_length(samples[:, 1:3]) == pytest.approx(4.0)
+    assert np.all(np.diff(samples[:, 0]) >= 0)
+    assert np.diff(samples[:, 1:3], axis=0).max() <= NoiseModel.noiseless().step_m + 1e-12
+
+
+def test_segments_continue_the_odometry_and_the_clock() -> None:
+    rng = np.random.default_rng(1)
+    first, track = drive_segment(((0.0, 0.0), (2.0, 0.0)), Track(Pose(0.0, 0.0, 0.0)), rng, PROFILE)
+    second, _ = drive_segment(((2.0, 0.0), (2.0, 1.5)), track, rng, PROFILE)
+    np.testing.assert_array_equal(second[0], first[-1])
+    assert track.heading_rad == pytest.approx(0.0)
+
+
+def test_wheel_base_error_overturns_a_crossroad_turn() -> None:
+    # Arrive heading east, leave north: a quarter spot turn; odometry sees E_b times it.
+    model = replace(NoiseModel.noiseless(), wheel_base_ratio=1.1)
+    track = Track(Pose(0.0, 0.0, 0.0), heading_rad=0.0)
+    samples, _ = drive_segment(
+        ((0.0, 0.0), (0.0, 1.0)), track, np.random.default_rng(0), PROFILE, model
+    )
+    assert samples[1, 3] == pytest.approx(1.1 * math.pi / 2)
+
+
+def test_wheel_diameter_ratio_curves_a_straight_line() -> None:
+    # A bigger right wheel (E_d > 1): the encoders under-count it, odometry curves right.
+    model = replace(NoiseModel.noiseless(), wheel_diameter_ratio=1.01)
+    samples, track = drive_segment(
+        ((0.0, 0.0), (3.0, 0.0)),
+        Track(Pose(0.0, 0.0, 0.0)),
+        np.random.default_rng(0),
+        PROFILE,
+        model,
+    )
+    assert track.pose.phi_rad < -0.05
+    assert samples[-1, 2] < -0.05
+
+
+def test_floor_scale_stretches_distance() -> None:
+    model = replace(NoiseModel.noiseless(), floor_scale=1.05)
+    samples, _ = drive_segment(
+        ((0.0, 0.0), (2.0, 0.0)),
+        Track(Pose(0.0, 0.0, 0.0)),
+        np.random.default_rng(0),
+        PROFILE,
+        model,
+    )
+    assert samples[-1, 1] == pytest.approx(2.1)
+
+
+def test_quantization_counts_whole_encoder_ticks() -> None:
+    model = replace(NoiseModel.noiseless(), quantize=True)
+    samples, track = drive_segment(
+        ((0.0, 0.0), (1.0, 0.0)),
+        Track(Pose(0.0, 0.0, 0.0)),
+        np.random.default_rng(0),
+        PROFILE,
+        model,
+    )
+    per_count = PROFILE.odometry.distance_per_count_m
+    steps = np.diff(samples[:, 1]) / per_count
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-6)
+    assert 0.0 <= track.left_residual < 1.0 and 0.0 <= track.right_residual < 1.0
+    assert abs(samples[-1, 1] - 1.0) < per_count
+
+
+def test_a_prepared_course_drives_like_its_geometry() -> None:
+    course = prepare_course(SQUARE, DEFAULT_NOISE, PROFILE)
+    a, _ = drive_segment(course, Track(Pose(0, 0, 0)), np.random.default_rng(4), PROFILE)
+    b, _ = drive_segment(SQUARE, Track(Pose(0, 0, 0)), np.random.default_rng(4), PROFILE)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_degenerate_geometry_is_refused() -> None:
+    with pytest.raises(ValueError, match="two distinct points"):
+        drive_segment(
+            ((1.0, 1.0), (1.0, 1.0)), Track(Pose(0, 0, 0)), np.random.default_rng(0), PROFILE
+        )
+
+
+def test_default_tour_drift_is_the_papers_figure(paper_map: Map) -> None:
+    # Paper Sec. 5 / Fig. 7: the six-path tour drifts about 0.6 m; the defaults are
+    # calibrated for that (benchmarks/bench_localize_drift.py measures it over more seeds).
+    drifts = []
+    for seed in range(150):
+        trip, track = drive_route(
+            paper_map,
+            TOUR,
+            actions_for_route(paper_map, TOUR),
+            np.random.default_rng(seed),
+            PROFILE,
+        )
+        assert trip.truth == TOUR
+        drifts.append(math.hypot(track.pose.x_m, track.pose.y_m))
+    assert 0.5 < float(np.mean(drifts)) < 0.7

@@ -1,0 +1,139 @@
+"""Shape matching: arc-length resampling, proper-rotation alignment, bounded scale, the bank."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from roomba_dsl.localize.shape import (
+    ReferenceBank,
+    log_likelihoods,
+    match_costs,
+    path_length,
+    resample,
+)
+from roomba_dsl.map.generate import generate_grid
+from roomba_dsl.map.load import map_from_document
+from roomba_dsl.map.model import Map
+
+
+def _rigid(xy: np.ndarray, angle: float, dx: float, dy: float, scale: float = 1.0) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return scale * xy @ np.array([[c, s], [-s, c]]) + np.array([dx, dy])
+
+
+def _costs(bank: ReferenceBank, xy: np.ndarray) -> dict[str, float]:
+    return dict(zip(bank.names, match_costs(bank, xy).tolist(), strict=True))
+
+
+def test_resample_spaces_points_equally_by_arc_length() -> None:
+    line = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [1.0, 3.0]])  # a repeated point too
+    out = resample(line, 50)
+    assert out.shape == (50, 2)
+    np.testing.assert_allclose(out[0], [0, 0])
+    np.testing.assert_allclose(out[-1], [1, 3])
+    steps = np.hypot(*np.diff(out, axis=0).T)
+    # Points are equally spaced along the polyline (chords shrink only across the corner).
+    assert steps.max() == pytest.approx(4.0 / 49)
+    assert path_length(out) <= 4.0
+
+
+def test_resample_of_a_standing_robot_is_its_point() -> None:
+    np.testing.assert_allclose(resample([[2.0, 1.0], [2.0, 1.0]], 5), [[2.0, 1.0]] * 5)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    angle=st.floats(-math.pi, math.pi),
+    dx=st.floats(-50, 50),
+    dy=st.floats(-50, 50),
+    name=st.sampled_from(["a1", "c1", "c2", "d1", "d2", "e1", "f2"]),
+)
+def test_cost_does_not_depend_on_start_pose(
+    paper_map: Map, angle: float, dx: float, dy: float, name: str
+) -> None:
+    bank = ReferenceBank.build(paper_map, 50)
+    measured = _rigid(np.array(paper_map.directed_paths[name].geometry), angle, dx, dy)
+    assert _costs(bank, measured)[name] < 1e-6
+
+
+def test_a_mirror_image_is_never_a_match(paper_map: Map) -> None:
+    # d1 runs clockwise, d2 counter-clockwise: mirror images, told apart only because
+    # the alignment is a proper rotation.
+    bank = ReferenceBank.build(paper_map, 50)
+    d1 = np.array(paper_map.directed_paths["d1"].geometry)
+    mirrored = d1 * np.array([1.0, -1.0])
+    costs = _costs(bank, mirrored)
+    assert costs["d2"] < 1e-6
+    assert costs["d1"] > 5.0
+
+
+def test_scale_is_corrected_only_within_its_band(paper_map: Map) -> None:
+    bank = ReferenceBank.build(paper_map, 50)
+    e1 = np.array(paper_map.directed_paths["e1"].geometry)
+    assert _costs(bank, 1.04 * e1)["e1"] < 1e-6  # inside [0.95, 1.05]: free
+    assert _costs(bank, 1.15 * e1)["e1"] > 1.0  # outside: the length difference counts
+
+
+def _naive_cost(reference: np.ndarray, measured: np.ndarray, lo: float, hi: float) -> float:
+    """Independent derivation: points as complex numbers; rotation and scale together are
+    one complex factor w, the least-squares fit w = <z, r> / <z, z>; its size clipped to
+    the band. Checked against a brute-force search over rotations that nothing fits better."""
+    r = reference[:, 0] + 1j * reference[:, 1]
+    z = measured[:, 0] + 1j * measured[:, 1]
+    r, z = r - r.mean(), z - z.mean()
+    w = np.vdot(z, r) / np.vdot(z, z)
+    w = np.clip(abs(w), lo, hi) * np.exp(1j * np.angle(w))
+    best = float(np.sum(np.abs(r - w * z) ** 2))
+    for angle in np.linspace(-math.pi, math.pi, 721):
+        for scale in (lo, 1.0, hi, abs(w)):
+            assert float(np.sum(np.abs(r - scale * np.exp(1j * angle) * z) ** 2)) >= best - 1e-9
+    return float(np.sum(np.abs(r - w * z)))
+
+
+def test_fast_costs_match_an_independent_alignment(paper_map: Map) -> None:
+    bank = ReferenceBank.build(paper_map, 50)
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        truth = paper_map.directed_paths[bank.names[int(rng.integers(len(bank.names)))]]
+        noisy = _rigid(
+            resample(truth.geometry, 50), rng.uniform(-3, 3), 4.0, -2.0, rng.uniform(0.9, 1.1)
+        )
+        noisy += rng.normal(0, 0.05, (50, 2))
+        fast = match_costs(bank, noisy)
+        for i, name in enumerate(bank.names):
+            ref = resample(paper_map.directed_paths[name].geometry, 50)
+            expected = _naive_cost(ref, resample(noisy, 50), 0.95, 1.05)
+            assert fast[i] == pytest.approx(expected, rel=1e-9, abs=1e-9)
+
+
+def test_bank_shares_identical_shapes_without_changing_costs() -> None:
+    grid = map_from_document(generate_grid(4, 5, seed=2))
+    bank = ReferenceBank.build(grid, 50)
+    assert bank.shapes.shape[0] < len(bank.names) / 3  # straight paths of a length share one
+    rng = np.random.default_rng(0)
+    measured = resample(grid.directed_paths[bank.names[3]].geometry, 50) + rng.normal(
+        0, 0.02, (50, 2)
+    )
+    fast = match_costs(bank, measured)
+    for i in rng.choice(len(bank.names), 12, replace=False):
+        single = ReferenceBank.build_single(grid.directed_paths[bank.names[i]].geometry, 50)
+        assert fast[i] == pytest.approx(float(match_costs(single, measured)[0]), abs=1e-9)
+
+
+def test_costs_are_finite_for_a_standing_robot(paper_map: Map) -> None:
+    bank = ReferenceBank.build(paper_map, 50)
+    costs = match_costs(bank, np.zeros((3, 2)))
+    assert np.isfinite(costs).all() and (costs > 0).all()
+
+
+def test_likelihood_floor_bounds_the_evidence() -> None:
+    costs = np.array([0.1, 1.0, 50.0, math.inf])
+    log_l = log_likelihoods(costs, 0.1, 2.0)
+    assert np.isfinite(log_l).all()
+    assert log_l[2] == log_l[3] == pytest.approx(-20.0)
+    assert log_l[0] > log_l[1] > log_l[2]
