@@ -1,10 +1,193 @@
-"""Commands of this area (filled in by its issue)."""
+"""Mission commands: `compile`.
+
+`roomba-dsl compile MISSION [--map MAP] [--json | --actions]` reads the mission, finds
+its map (``--map`` wins over the mission's ``map`` statement; a clash is a warning),
+compiles it and prints one line per step and the totals, the plan as JSON, or the
+paper's action-code row. Exit 0 compiled, 1 the mission (or its map) is wrong, 2 a
+file cannot be read or no map was given.
+"""
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
+import sys
 from typing import Any
+
+from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
+from roomba_dsl.errors import Diagnostic, DiagnosticsError, Severity, UsageError
+from roomba_dsl.map.load import load_map
+from roomba_dsl.mission.compile import compile_parsed, mission_map_path
+from roomba_dsl.mission.model import (
+    DriveTask,
+    Event,
+    EventKind,
+    FollowTask,
+    GoTask,
+    Plan,
+    Step,
+    Task,
+    WaitTask,
+)
+from roomba_dsl.mission.parse import decode_mission, parse_mission
+
+MAX_MISSION_BYTES = 32_000_000
 
 
 def register(top: Any, groups: dict[str, Any]) -> None:
-    """Add this module's sub-commands to the parser."""
-    del top, groups
+    """Add the mission commands."""
+    del groups
+    p = top.add_parser(
+        "compile",
+        help="compile a mission into the action to take at every crossroad",
+        description="Compile a mission script against its map: parse, check, plan the "
+        "routes, and print the action at every crossroad. Exit 0 ok, 1 the mission is "
+        "wrong, 2 a file cannot be read.",
+    )
+    p.add_argument("mission", metavar="MISSION", help="the .mission file")
+    p.add_argument(
+        "--map", metavar="MAP", help="the map file (wins over the mission's `map` statement)"
+    )
+    out = p.add_mutually_exclusive_group()
+    out.add_argument("--json", action="store_true", help="print the plan (or the errors) as JSON")
+    out.add_argument(
+        "--actions",
+        action="store_true",
+        help="print only the action codes (1 forward, 2 back, 3 left, 4 right)",
+    )
+    p.set_defaults(handler=_compile)
+
+
+def _read_mission(file: str) -> str:
+    try:
+        with open(file, "rb") as handle:
+            data = handle.read(MAX_MISSION_BYTES + 1)
+    except FileNotFoundError as exc:
+        raise UsageError(f"{file}: no such mission file") from exc
+    except IsADirectoryError as exc:
+        raise UsageError(f"{file}: is a folder, not a mission file") from exc
+    except OSError as exc:
+        raise UsageError(f"{file}: cannot read: {exc.strerror or exc}") from exc
+    if len(data) > MAX_MISSION_BYTES:
+        raise UsageError(f"{file}: larger than {MAX_MISSION_BYTES // 1_000_000} MB")
+    return decode_mission(data, file)
+
+
+def _compile(args: argparse.Namespace) -> int:
+    warnings: list[Diagnostic] = []
+    try:
+        mission = parse_mission(_read_mission(args.mission), args.mission)
+        from_mission = mission_map_path(mission)
+        map_file = args.map or from_mission
+        if map_file is None:
+            raise UsageError(
+                f"{args.mission}: no map",
+                hint='add `map "path/to/map.yaml"` to the mission or pass --map',
+            )
+        stmt = mission.map_statement
+        if args.map and from_mission and stmt and not _same_file(args.map, from_mission):
+            warnings.append(
+                Diagnostic(
+                    "W401",
+                    f"--map {args.map} wins over the mission's map {stmt.path!r}",
+                    stmt.span,
+                    severity=Severity.WARNING,
+                )
+            )
+        plan = compile_parsed(mission, load_map(map_file))
+    except DiagnosticsError as exc:
+        if not args.json:
+            raise
+        print(diagnostics_json(exc.diagnostics))
+        return exc.exit_code
+    warnings.extend(plan.warnings)
+    if args.json:
+        doc = plan.to_json()
+        doc["mission"] = args.mission
+        doc["map_file"] = map_file
+        doc["warnings"] = [w.to_json() for w in warnings]
+        print(json.dumps(doc, indent=2))
+        return 0
+    print_diagnostics(warnings)
+    if args.actions:
+        if plan.localize_first:
+            print("the route is planned after localizing: no actions yet", file=sys.stderr)
+        print(" ".join(str(a.code) for a in plan.actions))
+        return 0
+    _print_plan(plan, args.mission, map_file)
+    return 0
+
+
+def _same_file(a: str, b: str) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.normpath(a) == os.path.normpath(b)
+
+
+def _print_plan(plan: Plan, mission: str, map_file: str) -> None:
+    print(f"{mission}: map {plan.map_name} ({map_file}), optimizing {plan.cost.value}")
+    if plan.localize_first:
+        print("start unknown: the robot localizes first; then, planned from where it is:")
+        for task in plan.tasks[1:]:
+            print(f"  line {task.span.line}: {_describe(task)}")
+        return
+    if plan.start is not None:
+        note = " (assumed: no `start`)" if plan.start_assumed else ""
+        print(f"start: arriving on {plan.start}{note}")
+    rows: list[tuple[str, ...] | str] = []
+    for item in plan.timeline():
+        if isinstance(item, Step):
+            rows.append(_step_row(item))
+        else:
+            rows.append(_event_text(item))
+    widths = [max((len(r[i]) for r in rows if isinstance(r, tuple)), default=0) for i in range(5)]
+    for row in rows:
+        if isinstance(row, str):
+            print(f"  {row}")
+        else:
+            print(
+                "  "
+                + "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip()
+            )
+    steps = len(plan.steps)
+    print(
+        f"{steps} step{'s' if steps != 1 else ''}, {plan.length_m:.2f} m, "
+        f"p_success={plan.p_success:.3g} (every turn as planned, open loop)"
+    )
+
+
+def _step_row(step: Step) -> tuple[str, ...]:
+    return (
+        step.crossroad,
+        f"arrive {step.arrive_on}",
+        f"{step.action.word} ({step.action.code})",
+        f"depart {step.depart_on}",
+        f"p={step.p:.2f}",
+    )
+
+
+def _event_text(event: Event) -> str:
+    if event.kind is EventKind.WAIT:
+        return f"wait {event.seconds:g} s"
+    return str(event.kind.value)
+
+
+def _describe(task: Task) -> str:
+    if isinstance(task, GoTask):
+        goal = task.goal
+        text = f"go to {goal.crossroad}"
+        if goal.via:
+            text += " via " + ", ".join(goal.via)
+        if goal.avoid:
+            text += " avoid " + ", ".join(goal.avoid.names())
+        return text + f" (optimize {goal.cost.value})"
+    match task:
+        case FollowTask(paths=paths):
+            return "follow " + " ".join(paths)
+        case DriveTask(actions=actions):
+            return "drive " + " ".join(a.word for a in actions)
+        case WaitTask(seconds=seconds):
+            return f"wait {seconds:g} s"
+    return type(task).__name__.removesuffix("Task").lower()

@@ -1,0 +1,806 @@
+"""Planning: checked tasks ▶ :class:`~roomba_dsl.mission.model.Plan` (stage 3 of 3).
+
+This is the only module that imports networkx; nothing outside it sees a graph.
+
+The search runs on the **directed-path graph** of a map: a node is a directed path
+(the robot arriving on it), an edge ``p -> q`` is the turn at ``p``'s end crossroad
+that leaves on ``q``, commanded with the action meant for that turn, and weighted by
+the chosen :class:`~roomba_dsl.mission.model.Cost`. The arriving direction is part of
+the state, so U-turns and loops come out right. Every turn and probability comes from
+the :class:`~roomba_dsl.map.model.Map` (``Map.turn``, ``Map.exits``). An edge whose
+action can never give its turn (p = 0) is left out.
+
+Weights, each with a tie-breaker 10^-6 times as heavy, so equal costs are decided by
+the second criterion and remaining ties by the search order (nodes by name, edges in
+branch order E, N, W, S), which is fixed: the same input always gives the same plan.
+
+- reliability: ``-log p`` of the step, tie-breaker metres of the departing path;
+- distance: metres of the departing path, tie-breaker ``-log p``;
+- turns: 1 for an action other than ``forward``, tie-breaker metres.
+
+The graph of a map is built once and kept (:func:`planning_graph`, keyed by the Map
+object) because the executor replans often. Searches are A* with an admissible,
+consistent heuristic on maps of :data:`LANDMARK_MIN_CROSSROADS` crossroads or more:
+landmark (ALT) bounds on a crossroad graph whose edge weights are the cheapest step
+onto each directed path, so routes are as short as Dijkstra's, found faster.
+
+Public API, for the compiler and the executor:
+
+- :func:`plan_route` (map, arrive_on, goal) ▶ steps of the best route from a robot
+  arriving on ``arrive_on`` to the goal (through its via points in order);
+- :func:`build_plan` (map, tasks, start ...) ▶ the Plan of a whole task list, with
+  every problem reported as diagnostics in one pass;
+- :func:`continue_plan` (map, plan, arrive_on, task) ▶ the Plan of the rest of a
+  mission from where the robot really is (after localizing, after a mis-turn).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import weakref
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from roomba_dsl.errors import Diagnostic, MissionError, PlanError, Severity, Span
+from roomba_dsl.map.model import Action, Map, Turn
+from roomba_dsl.mission.check import CheckedMission
+from roomba_dsl.mission.model import (
+    DEFAULT_COST,
+    NO_AVOID,
+    AvoidSet,
+    Cost,
+    DriveTask,
+    Event,
+    EventKind,
+    FollowTask,
+    Goal,
+    GoTask,
+    LocalizeTask,
+    Plan,
+    Step,
+    StopTask,
+    Task,
+    WaitTask,
+)
+
+TIE_BREAK = 1e-6
+"""Weight of the second criterion relative to the first."""
+LANDMARK_MIN_CROSSROADS = 30
+"""Below this many crossroads a plain Dijkstra search is fast enough."""
+LANDMARKS = 8
+"""How many landmarks the A* heuristic uses (geometric extremes of the map)."""
+MAX_STEPS = 1_000_000
+"""A plan longer than this is refused (a `repeat` that multiplies too far)."""
+
+_WEIGHT_KEY = {Cost.RELIABILITY: "w_rel", Cost.DISTANCE: "w_dist", Cost.TURNS: "w_turns"}
+
+
+def edge_weights(action: Action, p: float, length_m: float) -> dict[str, float]:
+    """The weight of one step under each cost (keys of ``_WEIGHT_KEY``), tie-breakers in."""
+    log_cost = -math.log(p)
+    turns = 0.0 if action is Action.FORWARD else 1.0
+    return {
+        "w_rel": log_cost + TIE_BREAK * length_m,
+        "w_dist": length_m + TIE_BREAK * log_cost,
+        "w_turns": turns + TIE_BREAK * length_m,
+    }
+
+
+def route_cost(steps: Iterable[Step], cost: Cost, map_: Map) -> float:
+    """The weight of ``steps`` under ``cost`` as the search sees it (tie-breaker included)."""
+    key = _WEIGHT_KEY[cost]
+    return sum(
+        edge_weights(s.action, s.p, map_.directed_path(s.depart_on).length_m)[key] for s in steps
+    )
+
+
+_Sink = tuple[str, str]
+
+
+def _sink(crossroad: str) -> _Sink:
+    # The node "arrived at crossroad X": every directed path ending at X leads to it
+    # at no cost, so one search reaches the best of X's arrival paths.
+    return ("at", crossroad)
+
+
+@dataclass(frozen=True, slots=True)
+class _Route:
+    cost: float
+    nodes: tuple[str, ...]
+    """Directed paths from the start's arrival path to the last arrival path."""
+
+
+class PlanningGraph:
+    """The directed-path graph of one map, built once and searched many times.
+
+    Get it with :func:`planning_graph`. It keeps what it needs of the map (names,
+    lengths, arrival paths), not the map itself.
+    """
+
+    def __init__(self, map_: Map) -> None:
+        self.map_name = map_.name
+        self._dest = {name: dp.destination for name, dp in map_.directed_paths.items()}
+        self._origin = {name: dp.origin for name, dp in map_.directed_paths.items()}
+        self._length = {name: dp.length_m for name, dp in map_.directed_paths.items()}
+        self._arriving = {c: tuple(d.name for d in map_.arriving(c)) for c in map_.crossroads}
+        self._positions = {name: c.position for name, c in map_.crossroads.items()}
+        self._graph: nx.DiGraph[Any] = nx.DiGraph()
+        self._build(map_)
+        self._heuristics: dict[Cost, _Landmarks | None] = {}
+        self._blocked: dict[AvoidSet, frozenset[str]] = {}
+
+    # -- building ----------------------------------------------------------------------
+
+    def _build(self, map_: Map) -> None:
+        graph = self._graph
+        graph.add_nodes_from(sorted(self._dest))
+        # Map.exits depends only on the crossroad's reliability table and which turns
+        # have a branch there; ask it once per such shape (a grid has a handful).
+        shapes: dict[tuple[int, frozenset[Turn]], dict[Turn, float]] = {}
+        for name in sorted(self._dest):
+            crossroad = self._dest[name]
+            departing = map_.departing(crossroad)
+            turns = []
+            for dep in departing:
+                turn = map_.turn(name, dep.name)
+                assert turn is not None  # dep leaves the crossroad `name` arrives at
+                turns.append(turn)
+            table = map_.reliability_at(crossroad)
+            key = (id(table), frozenset(turns))
+            p_of = shapes.get(key)
+            if p_of is None:
+                p_of = {}
+                for turn in set(turns):
+                    action = Action.for_turn(turn)
+                    for ex in map_.exits(name, action):
+                        if ex.turn is turn:
+                            p_of[turn] = ex.p
+                shapes[key] = p_of
+            for dep, turn in zip(departing, turns, strict=True):
+                p = p_of[turn]
+                if p <= 0.0:
+                    continue
+                action = Action.for_turn(turn)
+                weights = edge_weights(action, p, self._length[dep.name])
+                graph.add_edge(name, dep.name, action=action, p=p, **weights)
+            graph.add_edge(name, _sink(crossroad), sink=True)
+
+    def _landmarks(self, cost: Cost) -> _Landmarks | None:
+        if cost not in self._heuristics:
+            self._heuristics[cost] = (
+                _Landmarks(self, _WEIGHT_KEY[cost])
+                if len(self._positions) >= LANDMARK_MIN_CROSSROADS
+                else None
+            )
+        return self._heuristics[cost]
+
+    def blocked(self, avoid: AvoidSet) -> frozenset[str]:
+        """The directed paths a route under ``avoid`` may not depart on."""
+        if not avoid:
+            return frozenset()
+        found = self._blocked.get(avoid)
+        if found is None:
+            found = frozenset(avoid.directed_paths) | frozenset(
+                name for c in avoid.crossroads for name in self._arriving.get(c, ())
+            )
+            self._blocked[avoid] = found
+        return found
+
+    # -- searching ---------------------------------------------------------------------
+
+    def _search(
+        self, source: str, target: str | _Sink, cost: Cost, blocked: frozenset[str]
+    ) -> _Route | None:
+        key = _WEIGHT_KEY[cost]
+        target_is_sink = isinstance(target, tuple)
+
+        def weight(u: Any, v: Any, data: dict[str, Any]) -> float | None:
+            if v.__class__ is tuple:  # a sink: only the target's counts
+                return 0.0 if v == target else None
+            if v in blocked:
+                return None
+            w: float = data[key]
+            return w
+
+        landmarks = self._landmarks(cost)
+        heuristic = None
+        if landmarks is not None:
+            crossroad = target[1] if target_is_sink else self._dest[str(target)]
+            heuristic = landmarks.heuristic(crossroad)
+        try:
+            nodes = nx.astar_path(self._graph, source, target, heuristic=heuristic, weight=weight)
+        except nx.NetworkXNoPath:
+            return None
+        paths = tuple(n for n in nodes if isinstance(n, str))
+        total = sum(self._graph.edges[a, b][key] for a, b in itertools.pairwise(paths))
+        return _Route(total, paths)
+
+    def route(self, arrive_on: str, goal: Goal) -> tuple[Step, ...]:
+        """The best route's steps from a robot arriving on ``arrive_on`` to ``goal``.
+
+        Via points are passed in order (a crossroad counts when the robot arrives at
+        it, including where it already is); the route is the best over all of them
+        together, not leg by leg. Each step's ``goal`` has the via points still ahead.
+        Steps have ``task`` -1. No steps when the robot is already at the goal.
+
+        Raises:
+            PlanError: an unknown name, or no route (the goal cut off by ``avoid``).
+        """
+        self._check_names(arrive_on, goal)
+        blocked = self.blocked(goal.avoid)
+        # Layers of the dynamic programme: best route to each arrival path at a via.
+        layer: dict[str, tuple[float, tuple[tuple[str, ...], ...]]] = {arrive_on: (0.0, ())}
+        for via in goal.via:
+            candidates = sorted(
+                {a for a in self._arriving[via] if a not in blocked}
+                | {s for s in layer if self._dest[s] == via}
+            )
+            new_layer: dict[str, tuple[float, tuple[tuple[str, ...], ...]]] = {}
+            for cand in candidates:
+                best: tuple[float, tuple[tuple[str, ...], ...]] | None = None
+                for source, (so_far, legs) in layer.items():
+                    leg = (
+                        _Route(0.0, (source,))
+                        if source == cand
+                        else self._search(source, cand, goal.cost, blocked)
+                    )
+                    if leg is None:
+                        continue
+                    total = so_far + leg.cost
+                    if best is None or total < best[0]:
+                        best = (total, (*legs, leg.nodes))
+                if best is not None:
+                    new_layer[cand] = best
+            if not new_layer:
+                raise PlanError(f"no route from {arrive_on} through {via!r} under the avoid list")
+            layer = new_layer
+        final: tuple[float, tuple[tuple[str, ...], ...]] | None = None
+        for source, (so_far, legs) in layer.items():
+            leg = self._search(source, _sink(goal.crossroad), goal.cost, blocked)
+            if leg is None:
+                continue
+            total = so_far + leg.cost
+            if final is None or total < final[0]:
+                final = (total, (*legs, leg.nodes))
+        if final is None:
+            where = f" avoiding {', '.join(goal.avoid.names())}" if goal.avoid else ""
+            raise PlanError(
+                f"no route from {self._dest[arrive_on]} (arriving on {arrive_on}) to "
+                f"{goal.crossroad}{where}"
+            )
+        steps: list[Step] = []
+        for k, nodes in enumerate(final[1]):
+            leg_goal = dataclasses.replace(goal, via=goal.via[k:]) if goal.via else goal
+            for a, b in itertools.pairwise(nodes):
+                data = self._graph.edges[a, b]
+                steps.append(Step(self._dest[a], a, data["action"], b, data["p"], -1, leg_goal))
+        return tuple(steps)
+
+    def _check_names(self, arrive_on: str, goal: Goal) -> None:
+        if arrive_on not in self._dest:
+            raise PlanError(f"map {self.map_name!r} has no directed path {arrive_on!r}")
+        for name in (*goal.via, goal.crossroad):
+            if name not in self._arriving:
+                raise PlanError(f"map {self.map_name!r} has no crossroad {name!r}")
+
+    def length_m(self, directed_path: str) -> float:
+        return self._length[directed_path]
+
+    # for the landmark heuristic
+    def _cheapest_step_onto(self, key: str) -> dict[str, float]:
+        cheapest: dict[str, float] = {}
+        for _u, v, data in self._graph.edges(data=True):
+            if isinstance(v, str):
+                w = data[key]
+                if w < cheapest.get(v, math.inf):
+                    cheapest[v] = w
+        return cheapest
+
+
+class _Landmarks:
+    """ALT lower bounds: d(x, g) >= d(L, g) - d(L, x) and >= d(x, L) - d(g, L).
+
+    Distances are on the crossroad graph whose edge x -> y weighs the cheapest step
+    onto a directed path from x to y, a lower bound of every route in the
+    directed-path graph; differences of exact distances are consistent heuristics.
+    """
+
+    def __init__(self, graph: PlanningGraph, key: str) -> None:
+        names = sorted(graph._positions)
+        self._index = {name: i for i, name in enumerate(names)}
+        cheapest = graph._cheapest_step_onto(key)
+        cross: nx.DiGraph[str] = nx.DiGraph()
+        cross.add_nodes_from(names)
+        for dp, w in cheapest.items():
+            origin = graph._origin[dp]
+            dest = graph._dest[dp]
+            if origin == dest:
+                continue
+            if not cross.has_edge(origin, dest) or w < cross.edges[origin, dest]["w"]:
+                cross.add_edge(origin, dest, w=w)
+        landmarks = _pick_landmarks(graph._positions, LANDMARKS)
+        n = len(names)
+        self._from = np.full((len(landmarks), n), np.inf)
+        self._to = np.full((len(landmarks), n), np.inf)
+        reverse = cross.reverse(copy=False)
+        for i, mark in enumerate(landmarks):
+            for name, d in nx.single_source_dijkstra_path_length(cross, mark, weight="w").items():
+                self._from[i, self._index[name]] = d
+            for name, d in nx.single_source_dijkstra_path_length(reverse, mark, weight="w").items():
+                self._to[i, self._index[name]] = d
+        self._node_index: dict[Any, int] = {
+            dp: self._index[dest] for dp, dest in graph._dest.items()
+        }
+        self._zero = n  # sinks (and anything else) get the appended 0
+
+    def heuristic(self, goal: str) -> Any:
+        g = self._index[goal]
+        with np.errstate(invalid="ignore"):
+            a = self._from[:, g : g + 1] - self._from  # d(L, g) - d(L, x)
+            b = self._to - self._to[:, g : g + 1]  # d(x, L) - d(g, L)
+        bound = np.fmax(np.nan_to_num(a, nan=-np.inf), np.nan_to_num(b, nan=-np.inf))
+        h = np.maximum(bound.max(axis=0), 0.0).tolist() if len(bound) else [0.0] * self._zero
+        h.append(0.0)
+        node_index = self._node_index
+        zero = self._zero
+
+        def estimate(u: Any, _target: Any) -> float:
+            value: float = h[node_index.get(u, zero)]
+            return value
+
+        return estimate
+
+
+def _pick_landmarks(positions: dict[str, tuple[float, float]], count: int) -> list[str]:
+    """Crossroads furthest out in ``count`` compass directions (deterministic)."""
+    picked: list[str] = []
+    for k in range(count):
+        angle = 2 * math.pi * k / count
+        ux, uy = math.cos(angle), math.sin(angle)
+        best = max(sorted(positions), key=lambda n: positions[n][0] * ux + positions[n][1] * uy)
+        if best not in picked:
+            picked.append(best)
+    return picked
+
+
+# -- the cache ---------------------------------------------------------------------------
+
+_GRAPHS: dict[int, tuple[weakref.ref[Map], PlanningGraph]] = {}
+
+
+def planning_graph(map_: Map) -> PlanningGraph:
+    """The planning graph of ``map_``, built on first use and kept while the map lives."""
+    key = id(map_)
+    entry = _GRAPHS.get(key)
+    if entry is not None and entry[0]() is map_:
+        return entry[1]
+    graph = PlanningGraph(map_)
+    _GRAPHS[key] = (weakref.ref(map_, lambda _ref: _GRAPHS.pop(key, None)), graph)
+    return graph
+
+
+# -- public entry points ---------------------------------------------------------------
+
+
+def plan_route(
+    map_: Map,
+    arrive_on: str,
+    goal: Goal | str,
+    *,
+    via: Sequence[str] = (),
+    avoid: AvoidSet = NO_AVOID,
+    cost: Cost = DEFAULT_COST,
+) -> tuple[Step, ...]:
+    """The best route from a robot arriving on ``arrive_on`` to ``goal``.
+
+    Args:
+        goal: a :class:`Goal` (as carried by every ``go`` step: replanning from where
+            the robot really is), or a crossroad name with ``via``, ``avoid``, ``cost``.
+    Returns:
+        The steps (``task`` -1), chained from ``arrive_on``; empty when the robot is
+        already at the goal crossroad.
+    Raises:
+        PlanError: an unknown name, or no route.
+    """
+    if isinstance(goal, str):
+        goal = Goal(goal, tuple(via), avoid, cost)
+    return planning_graph(map_).route(arrive_on, goal)
+
+
+@dataclass(frozen=True, slots=True)
+class _At:
+    """The robot is at a known crossroad, arriving on an unknown path."""
+
+    crossroad: str
+
+
+@dataclass(frozen=True, slots=True)
+class _Arriving:
+    path: str
+
+
+@dataclass(frozen=True, slots=True)
+class _Lost:
+    """Nobody knows where the robot is (before localizing, after a raw drive)."""
+
+    localizing: bool
+    silent: bool = False
+    """Lost because a statement had an error (already reported): say nothing more."""
+
+
+_State = _At | _Arriving | _Lost
+
+
+def build_plan(
+    map_: Map,
+    tasks: Sequence[Task],
+    *,
+    start: str | None,
+    assume_start: bool = False,
+    cost: Cost = DEFAULT_COST,
+    warnings: Iterable[Diagnostic] = (),
+    first_task: int = 0,
+) -> Plan:
+    """Plan ``tasks[first_task:]`` for a robot arriving on ``start``.
+
+    Args:
+        start: the directed path the robot arrives on; None when it is not known: a
+            plan that begins with a :class:`LocalizeTask` is then ``localize_first``
+            (no steps yet), and with ``assume_start`` the best approach to the first
+            ``go``'s origin or ``follow``'s first path is taken (warning W402).
+        warnings: diagnostics of earlier stages, kept in the plan.
+        first_task: plan from this task on (step and event indices stay absolute).
+    Raises:
+        MissionError: every problem found (E301-E307), each with its statement's span.
+    """
+    return _build(
+        map_,
+        tasks,
+        start=start,
+        assume_start=assume_start,
+        cost=cost,
+        warnings=warnings,
+        first_task=first_task,
+        lost_before=frozenset(),
+    )
+
+
+def build_plan_checked(map_: Map, checked: CheckedMission) -> Plan:
+    """The plan of a checked mission (its errors are the caller's to report too).
+
+    Raises:
+        MissionError: the planner's problems (E301-E307, and warnings are kept).
+    """
+    return _build(
+        map_,
+        checked.tasks,
+        start=checked.start,
+        assume_start=checked.start is None
+        and not checked.start_unknown
+        and 0 not in checked.lost_before,
+        cost=checked.cost,
+        warnings=checked.warnings,
+        first_task=0,
+        lost_before=checked.lost_before,
+    )
+
+
+def _build(
+    map_: Map,
+    tasks: Sequence[Task],
+    *,
+    start: str | None,
+    assume_start: bool,
+    cost: Cost,
+    warnings: Iterable[Diagnostic],
+    first_task: int,
+    lost_before: frozenset[int],
+) -> Plan:
+    planner = _Planner(map_, tasks, warnings)
+    planner.lost_before = lost_before
+    state: _State
+    if start is not None:
+        state = _Arriving(start)
+    elif first_task < len(tasks) and isinstance(tasks[first_task], LocalizeTask):
+        state = _Lost(localizing=True)
+    elif assume_start:
+        chosen = planner.choose_start(first_task)
+        state = _Arriving(chosen) if chosen is not None else _Lost(localizing=False)
+        start = chosen
+    else:
+        state = _Lost(localizing=False, silent=0 in lost_before)
+    localize_first = start is None and isinstance(state, _Lost) and state.localizing
+    planner.produce = start is not None
+    planner.run(state, first_task)
+    if planner.errors:
+        raise MissionError(planner.errors)
+    length = sum(planner.graph.length_m(s.depart_on) for s in planner.steps)
+    return Plan(
+        map_name=map_.name,
+        start=start,
+        tasks=tuple(tasks),
+        steps=tuple(planner.steps),
+        events=tuple(planner.events),
+        cost=cost,
+        start_assumed=assume_start and start is not None,
+        localize_first=localize_first,
+        warnings=tuple(planner.warnings),
+        length_m=length,
+        p_success=math.prod(s.p for s in planner.steps),
+    )
+
+
+def continue_plan(
+    map_: Map, plan: Plan, arrive_on: str, *, task: int, goal: Goal | None = None
+) -> Plan:
+    """The rest of ``plan`` from task ``task`` on, for a robot really arriving on ``arrive_on``.
+
+    For the executor: after localizing (``task=1`` of a ``localize_first`` plan), or
+    after a mis-turn during task ``task`` (pass the step's ``goal`` to keep its
+    remaining via points). The first task's origin check is dropped: the robot is
+    where it is. Indices in the result refer to ``plan.tasks``.
+
+    Raises:
+        PlanError: the rest cannot be planned from there (no route, a follow that does
+            not start where the robot is ...); the message says why.
+    """
+    tasks = list(plan.tasks)
+    while task < len(tasks) and isinstance(tasks[task], LocalizeTask):
+        task += 1
+    if task < len(tasks):
+        first = tasks[task]
+        if isinstance(first, GoTask):
+            tasks[task] = GoTask(None, goal or first.goal, first.span)
+    try:
+        return build_plan(map_, tasks, start=arrive_on, cost=plan.cost, first_task=task)
+    except MissionError as exc:
+        raise PlanError(exc.diagnostics[0].message) from exc
+
+
+class _Planner:
+    """Runs the tasks over the robot's state, collecting steps, events and problems."""
+
+    def __init__(self, map_: Map, tasks: Sequence[Task], warnings: Iterable[Diagnostic]) -> None:
+        self.map = map_
+        self.tasks = tasks
+        self.graph = planning_graph(map_)
+        self.steps: list[Step] = []
+        self.events: list[Event] = []
+        self.errors: list[Diagnostic] = []
+        self.warnings: list[Diagnostic] = list(warnings)
+        self._seen: set[tuple[str, str, Span | None]] = set()
+        self._routes: dict[tuple[str, Goal], tuple[Step, ...] | PlanError] = {}
+        self.lost_before: frozenset[int] = frozenset()
+        self.produce = True
+        """False while the start is unknown: check what can be checked, emit no steps."""
+
+    def _report(self, code: str, message: str, span: Span, hint: str | None = None) -> None:
+        # A statement inside a repeat runs many times; say each problem once.
+        if (code, message, span) in self._seen:
+            return
+        self._seen.add((code, message, span))
+        diag = Diagnostic(code, message, span, hint)
+        if code.startswith("W"):
+            self.warnings.append(dataclasses.replace(diag, severity=Severity.WARNING))
+        else:
+            self.errors.append(diag)
+
+    def _where(self, path: str) -> str:
+        return f"{self.map.directed_path(path).destination} (arriving on {path})"
+
+    def _route(self, arrive_on: str, goal: Goal) -> tuple[Step, ...] | PlanError:
+        key = (arrive_on, goal)
+        found = self._routes.get(key)
+        if found is None:
+            try:
+                found = self.graph.route(arrive_on, goal)
+            except PlanError as exc:
+                found = exc
+            self._routes[key] = found
+        return found
+
+    def choose_start(self, first_task: int) -> str | None:
+        """The best arrival path for a mission without `start` (None: cannot choose)."""
+        for task in self.tasks[first_task:]:
+            if isinstance(task, GoTask) and task.origin is not None:
+                best: tuple[float, str] | None = None
+                for arrival in self.map.arriving(task.origin):
+                    route = self._route(arrival.name, task.goal)
+                    if isinstance(route, PlanError):
+                        continue
+                    score = route_cost(route, task.goal.cost, self.map)
+                    if best is None or score < best[0]:
+                        best = (score, arrival.name)
+                chosen = best[1] if best else self.map.arriving(task.origin)[0].name
+                self._report(
+                    "W402",
+                    f"no `start`: taking the robot to arrive at {task.origin} on {chosen}, "
+                    "the best approach for this route",
+                    task.span,
+                    f"write `start on {chosen}` (or where the robot really is) to say so",
+                )
+                return chosen
+            if isinstance(task, FollowTask):
+                first = task.paths[0]
+                origin = self.map.directed_path(first).origin
+                best_p: tuple[float, str] | None = None
+                for arrival in self.map.arriving(origin):
+                    turn = self.map.turn(arrival.name, first)
+                    assert turn is not None
+                    p = self.map.p_turn(arrival.name, Action.for_turn(turn), first)
+                    if best_p is None or p > best_p[0]:
+                        best_p = (p, arrival.name)
+                assert best_p is not None  # `first` leaves `origin`: something arrives
+                self._report(
+                    "W402",
+                    f"no `start`: taking the robot to arrive at {origin} on {best_p[1]}, "
+                    f"the likeliest approach to {first}",
+                    task.span,
+                    f"write `start on {best_p[1]}` (or where the robot really is) to say so",
+                )
+                return best_p[1]
+            if isinstance(task, (GoTask, DriveTask)):
+                self._report(
+                    "E306",
+                    "the mission does not say where the robot starts",
+                    task.span,
+                    "add `start on <directed path>` (the path the robot is driving) or "
+                    "`start unknown` before this line",
+                )
+                return None
+        return None
+
+    def run(self, state: _State, first_task: int) -> None:
+        for index in range(first_task, len(self.tasks)):
+            task = self.tasks[index]
+            if index in self.lost_before:
+                state = _Lost(localizing=False, silent=True)
+            if len(self.steps) > MAX_STEPS:
+                self._report(
+                    "E307",
+                    f"the plan has more than {MAX_STEPS:,} steps",
+                    task.span,
+                    "fewer repeats, or split the mission",
+                )
+                return
+            match task:
+                case LocalizeTask():
+                    self.events.append(Event(EventKind.LOCALIZE, len(self.steps), index))
+                    state = _Lost(localizing=True)
+                case WaitTask(seconds=seconds):
+                    self.events.append(Event(EventKind.WAIT, len(self.steps), index, seconds))
+                case StopTask():
+                    self.events.append(Event(EventKind.STOP, len(self.steps), index))
+                    return
+                case GoTask():
+                    state = self._go(index, task, state)
+                case FollowTask():
+                    state = self._follow(index, task, state)
+                case DriveTask():
+                    state = self._drive(index, task, state)
+
+    def _lost(self, task: Task, state: _Lost, what: str) -> None:
+        if state.silent:
+            return
+        if state.localizing:
+            self._report(
+                "E305",
+                f"the robot's position is unknown here (`start unknown`); a {what} needs it",
+                task.span,
+                "put a `go to <crossroad>` first: it is planned once the robot has localized",
+            )
+        else:
+            self._report(
+                "E305",
+                f"the robot's position is unknown here; a {what} needs it",
+                task.span,
+                "`drive` leaves the robot where its actions took it; plan with `go to` or "
+                "`follow` only after a known position",
+            )
+
+    def _go(self, index: int, task: GoTask, state: _State) -> _State:
+        goal = task.goal
+        here: str | None = None
+        if isinstance(state, _Arriving):
+            here = self.map.directed_path(state.path).destination
+        elif isinstance(state, _At):
+            here = state.crossroad
+        if task.origin is not None:
+            if isinstance(state, _Lost):
+                self._lost(task, state, f"`go {task.origin} -> ...`")
+                return _At(goal.crossroad)
+            if here != task.origin:
+                where = self._where(state.path) if isinstance(state, _Arriving) else str(here)
+                self._report(
+                    "E301",
+                    f"the robot is at {where} here, not at {task.origin}",
+                    task.span,
+                    f"write `go to {goal.crossroad}` to go from wherever the robot is",
+                )
+                return _At(goal.crossroad)
+        if not isinstance(state, _Arriving) or not self.produce:
+            return _At(goal.crossroad)
+        route = self._route(state.path, goal)
+        if isinstance(route, PlanError):
+            hint = None
+            if goal.avoid:
+                hint = f"`avoid {', '.join(goal.avoid.names())}` cuts it off; avoid less"
+            self._report("E302", str(route), task.span, hint)
+            return _At(goal.crossroad)
+        if not route and not goal.via:
+            self._report(
+                "W404",
+                f"the robot is already at {goal.crossroad}; this `go` does nothing",
+                task.span,
+            )
+        self.steps.extend(dataclasses.replace(s, task=index) for s in route)
+        return _Arriving(route[-1].depart_on) if route else state
+
+    def _follow(self, index: int, task: FollowTask, state: _State) -> _State:
+        first = self.map.directed_path(task.paths[0])
+        if isinstance(state, _Lost):
+            self._lost(task, state, "`follow`")
+            return _Arriving(task.paths[-1])
+        here = (
+            self.map.directed_path(state.path).destination
+            if isinstance(state, _Arriving)
+            else state.crossroad
+        )
+        if first.origin != here:
+            where = self._where(state.path) if isinstance(state, _Arriving) else here
+            self._report(
+                "E303",
+                f"{first.name} starts at {first.origin}, but the robot is at {where} here",
+                task.span,
+                f"directed paths leaving {here}: "
+                + ", ".join(d.name for d in self.map.departing(here)),
+            )
+            return _Arriving(task.paths[-1])
+        if isinstance(state, _Arriving) and self.produce:
+            previous = state.path
+            for path in task.paths:
+                turn = self.map.turn(previous, path)
+                assert turn is not None  # the checker made the chain connect
+                action = Action.for_turn(turn)
+                p = self.map.p_turn(previous, action, path)
+                crossroad = self.map.directed_path(previous).destination
+                self.steps.append(Step(crossroad, previous, action, path, p, index))
+                previous = path
+        return _Arriving(task.paths[-1])
+
+    def _drive(self, index: int, task: DriveTask, state: _State) -> _State:
+        if isinstance(state, _Lost):
+            self._lost(task, state, "`drive`")
+            return state
+        if isinstance(state, _At):
+            return _Lost(localizing=False)
+        current = state.path
+        for action in task.actions:
+            dep = self.map.depart_for(current, action.intended_turn)
+            if dep is None:
+                crossroad = self.map.directed_path(current).destination
+                branches = ", ".join(
+                    Action.for_turn(t).word
+                    for d in self.map.departing(crossroad)
+                    if (t := self.map.turn(current, d.name)) is not None
+                )
+                self._report(
+                    "E304",
+                    f"at {crossroad}, arriving on {current}, there is no branch to take "
+                    f"`{action.word}`",
+                    task.span,
+                    f"possible here: {branches}",
+                )
+                return _Lost(localizing=False)
+            if self.produce:
+                p = self.map.p_turn(current, action, dep.name)
+                crossroad = self.map.directed_path(current).destination
+                self.steps.append(Step(crossroad, current, action, dep.name, p, index))
+            current = dep.name
+        return _Arriving(current)
