@@ -37,7 +37,7 @@ reverse transitions, the reference bank) and wraps them.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -345,6 +345,25 @@ class Localizer:
     def top_crossroads(self, log_belief: FloatArray, k: int = 1) -> tuple[tuple[str, float], ...]:
         """The ``k`` most likely crossroads with their probabilities, best first."""
         return _top(self.crossroads, self.crossroad_probabilities(log_belief), k)
+
+
+def run_trip(
+    localizer: Localizer,
+    segments: Iterable[tuple[Action | None, npt.ArrayLike]],
+    start: str | None = None,
+) -> Iterator[Estimate]:
+    """Filter a whole trip: one :class:`Estimate` per segment ``(action, samples)``.
+
+    Args:
+        start: the initial belief, as :meth:`Localizer.initial` reads it.
+    Raises:
+        KeyError: ``start`` names nothing on the map.
+    """
+    log_belief = localizer.initial(start)
+    for action, samples in segments:
+        estimate = localizer.update(log_belief, action, samples)
+        log_belief = estimate.log_belief
+        yield estimate
 
 
 def _top(names: tuple[str, ...], p: FloatArray, k: int) -> tuple[tuple[str, float], ...]:
