@@ -2,7 +2,8 @@
 #
 # A small warehouse: a store dock, two work stations, a packing bench and a charging
 # spot on dead-end spurs off two aisles. T-junctions, one bend (B0), two 4-way
-# crossings (A2, A3) and a turnaround loop at A3.
+# crossings (A2, A3) and a turnaround loop at A3. Aisle and spur lengths differ
+# (1.6 m to 4.3 m), which is what the localization's shape matching feeds on.
 # Lengths and positions in metres; branches E (+x), N (+y), W, S.
 #
 #            W1
@@ -18,24 +19,24 @@ name: warehouse
 description: Store, two work stations, packing and a charger on two aisles.
 
 crossroads:
-  ST: {x: -2.5, y: 0.0, description: store dock (dead end)}
+  ST: {x: -2.2, y: 0.0, description: store dock (dead end)}
   A0: {x: 0.0, y: 0.0}
   A1: {x: 3.0, y: 0.0}
   A2:
-    x: 6.5
+    x: 6.8
     y: 0.0
     description: worn tape at this crossing; left turns fail more often
     reliability:
       left: {back: 0.10, left: 0.60, straight: 0.25, right: 0.05}
-  A3: {x: 10.0, y: 0.0}
-  B0: {x: 0.0, y: 4.0}
-  B1: {x: 3.0, y: 4.0}
-  B2: {x: 6.5, y: 4.0}
-  B3: {x: 10.0, y: 4.0}
-  W1: {x: 3.0, y: 6.5, description: work station 1 (dead end)}
-  W2: {x: 6.5, y: -2.5, description: work station 2 (dead end)}
-  PK: {x: 3.0, y: -2.0, description: packing bench (dead end)}
-  CH: {x: 12.5, y: 4.0, description: charging spot (dead end)}
+  A3: {x: 10.9, y: 0.0}
+  B0: {x: 0.0, y: 4.3}
+  B1: {x: 3.6, y: 4.3}
+  B2: {x: 6.8, y: 4.3}
+  B3: {x: 10.9, y: 4.3}
+  W1: {x: 3.6, y: 6.8, description: work station 1 (dead end)}
+  W2: {x: 6.8, y: -2.9, description: work station 2 (dead end)}
+  PK: {x: 3.0, y: -1.6, description: packing bench (dead end)}
+  CH: {x: 12.8, y: 4.3, description: charging spot (dead end)}
 
 paths:
   s: {from: ST.E, to: A0.W}
@@ -58,11 +59,11 @@ paths:
     to: A3.S
     geometry:
       points:
-        - {x: 10.0, y: 0.0}
-        - {x: 11.5, y: 0.0}
-        - {x: 11.5, y: -1.5}
-        - {x: 10.0, y: -1.5}
-        - {x: 10.0, y: 0.0}
+        - {x: 10.9, y: 0.0}
+        - {x: 12.2, y: 0.0}
+        - {x: 12.2, y: -1.8}
+        - {x: 10.9, y: -1.8}
+        - {x: 10.9, y: 0.0}
 
 # Table 1 of the paper (measured on the paper's robot).
 reliability:

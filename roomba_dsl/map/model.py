@@ -227,6 +227,10 @@ class Map:
     _departing: Mapping[str, tuple[DirectedPath, ...]] = field(repr=False)
     _arriving: Mapping[str, tuple[DirectedPath, ...]] = field(repr=False)
     _by_branch: Mapping[tuple[str, Branch], DirectedPath] = field(repr=False)
+    # Memo of exits(): simulators and filters ask the same questions millions of times.
+    _exits_memo: dict[tuple[str, Action], tuple[Exit, ...]] = field(
+        default_factory=dict, repr=False, compare=False
+    )
 
     @classmethod
     def build(
@@ -344,13 +348,20 @@ class Map:
         proportion to theirs (uniformly if those are all zero). The result is in
         branch order and its probabilities sum to 1.
         """
-        crossroad = self.directed_paths[arrive_on].destination
+        key = (arrive_on, action)
+        memo = self._exits_memo.get(key)
+        if memo is None:
+            memo = self._exits_memo[key] = self._exits(arrive_on, action)
+        return memo
+
+    def _exits(self, arrive_on: str, action: Action) -> tuple[Exit, ...]:
+        arrived = self.directed_paths[arrive_on]
+        crossroad = arrived.destination
         column = self.reliability_at(crossroad)[action]
         options: list[tuple[Turn, DirectedPath]] = []
         for dep in self._departing[crossroad]:
-            turn = self.turn(arrive_on, dep.name)
-            assert turn is not None
-            options.append((turn, dep))
+            offset = (dep.departs.branch.index - arrived.arrives.branch.index) % 4
+            options.append((_TURN_BY_OFFSET[offset], dep))
         present = sum(column[t] for t, _ in options)
         spread = len(options) < 4
         if present > 0:

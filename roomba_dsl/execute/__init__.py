@@ -1,0 +1,1 @@
+"""Closed-loop execution: the executor and the Robot interface it drives."""

@@ -1,0 +1,45 @@
+"""From a compiled Plan to the legs the executor pursues."""
+
+from __future__ import annotations
+
+from roomba_dsl.execute.pilot import Leg, LegKind
+from roomba_dsl.map.model import Map
+from roomba_dsl.mission.model import (
+    DriveTask,
+    FollowTask,
+    Goal,
+    GoTask,
+    LocalizeTask,
+    Plan,
+    Step,
+    StopTask,
+    WaitTask,
+)
+
+
+def legs_from_plan(plan: Plan, the_map: Map) -> tuple[Leg, ...]:
+    """One leg per driving or waiting task of ``plan``, in mission order.
+
+    ``start unknown`` adds no leg: the executor starts from a uniform belief and the
+    first ``go`` leg, having no steps it can trust, localizes and then plans.
+    """
+    by_task: dict[int, list[Step]] = {}
+    for step in plan.steps:
+        by_task.setdefault(step.task, []).append(step)
+    legs: list[Leg] = []
+    for index, task in enumerate(plan.tasks):
+        steps = tuple(by_task.get(index, ()))
+        if isinstance(task, GoTask):
+            legs.append(Leg(LegKind.GO, steps=steps, goal=task.goal))
+        elif isinstance(task, FollowTask):
+            end = the_map.directed_paths[task.paths[-1]].destination
+            legs.append(Leg(LegKind.GO, steps=steps, goal=Goal(end, cost=plan.cost)))
+        elif isinstance(task, DriveTask):
+            legs.append(Leg(LegKind.DRIVE, actions=task.actions))
+        elif isinstance(task, WaitTask):
+            legs.append(Leg(LegKind.WAIT, seconds=task.seconds))
+        elif isinstance(task, StopTask):
+            legs.append(Leg(LegKind.STOP))
+        elif isinstance(task, LocalizeTask):
+            continue
+    return tuple(legs)

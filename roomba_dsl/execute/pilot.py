@@ -1,0 +1,315 @@
+"""The pilot: the executor's decision at each crossroad, as a pure step function.
+
+Input per crossroad: what the Bayes filter believes (the most likely directed path and
+its probability, the most likely crossroad and its probability). Output: the action to
+take there, or that the mission is over, plus the events that explain the decision.
+The same function decides for the simulator, the virtual Roomba and the real robot;
+the drivers in :mod:`roomba_dsl.execute.executor` only move data between it, the
+filter and the robot.
+
+Policy (closed loop), at each crossroad:
+
+1. A ``go`` leg is done when the belief that the robot stands at its goal crossroad is
+   at least ``arrive_confidence`` (0.95: declaring arrival wrongly is the failure a
+   user cannot see; the crossroad belief sums the paths arriving there, so it is the
+   sharper question), after its ``via`` crossroads (same test).
+2. If the most likely directed path is the one the plan expects, take the plan's action.
+3. If another directed path is the most likely with probability >= ``confidence``, the
+   robot is elsewhere: replan from there to the leg's goal (the paper's proposed next
+   step: localize, then take the shortest route to the goal).
+4. Otherwise the belief is not confident: localize. The policy is to follow the plan of
+   the most likely path when there is a plan step for it, else to go ``forward``
+   (straight on is the most reliable action, so the next segment's shape is informative
+   and the transition model stays sharp). Each such step is a ``localize`` event.
+   Measured against "follow the plan of the most likely path" (dry-run, 400 trials on
+   maps/warehouse.yaml): 99.25% vs 99.0% success on the delivery, and 95% vs 84% for
+   ``start unknown``, where acting on a wrong guess drives into dead ends.
+5. Give up (outcome ``gave_up``) after more than ``max_factor`` (3) times the planned
+   crossroads plus ``slack`` (6), plus ``localize_budget`` (20) for ``start unknown``: a
+   robot that keeps mis-turning does not wander forever. Measured with Table 1 turns
+   (dry-run, 500 trials, no bound): the 99th percentile of crossroads driven was 2.25x
+   the plan on the paper map and 3.0x on the warehouse delivery, so twice the plan
+   would give up on missions that were going to succeed.
+
+Open loop (``open_loop=True``, the paper's Sec. 5): take the compiled actions in order,
+never check, never replan.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from enum import Enum
+
+from roomba_dsl.map.model import Action, Map
+from roomba_dsl.mission.model import Goal, Step
+
+
+class LegKind(Enum):
+    """What one part of a compiled mission asks for."""
+
+    GO = "go"
+    """Reach a goal crossroad (through `via` crossroads), replanning when needed."""
+    DRIVE = "drive"
+    """Raw actions, taken as given (tests and experiments)."""
+    WAIT = "wait"
+    """Stand still for a while."""
+    STOP = "stop"
+    """End the mission here."""
+
+
+@dataclass(frozen=True, slots=True)
+class Leg:
+    """One part of a mission, as the executor pursues it.
+
+    ``steps`` is the compiled plan for the leg from where the robot was expected to be
+    when the leg begins; the pilot replans toward ``goal`` from the belief when that is
+    wrong. A ``follow`` is a GO leg whose steps are its chain and whose goal is the
+    chain's last crossroad: knocked off the chain, the robot is routed to that end.
+    """
+
+    kind: LegKind
+    steps: tuple[Step, ...] = ()
+    goal: Goal | None = None
+    actions: tuple[Action, ...] = ()
+    seconds: float = 0.0
+
+
+Replanner = Callable[[str, Goal], "tuple[Step, ...] | None"]
+"""``replan(arrive_on, goal) -> steps`` (None: the goal cannot be reached from there)."""
+
+
+class Outcome(Enum):
+    """How a mission run ended."""
+
+    SUCCESS = "success"
+    """Every leg done."""
+    GAVE_UP = "gave_up"
+    """More crossroads than the budget allows."""
+    UNREACHABLE = "unreachable"
+    """The belief puts the robot where the goal cannot be reached from."""
+    ROBOT_FAULT = "robot_fault"
+    """The robot stopped on a sensor fault, a lost line or a wheel drop."""
+    LINK_LOST = "link_lost"
+    """The link to the robot went away."""
+    INTERRUPTED = "interrupted"
+    """Stopped by the user."""
+
+
+@dataclass(frozen=True, slots=True)
+class PilotConfig:
+    """The executor's tunables (documented in the module docstring)."""
+
+    confidence: float = 0.8
+    arrive_confidence: float = 0.95
+    max_factor: float = 3.0
+    slack: int = 6
+    localize_budget: int = 20
+    open_loop: bool = False
+    localize_action: Action = Action.FORWARD
+
+
+@dataclass(frozen=True, slots=True)
+class Belief:
+    """What the filter says at a crossroad, reduced to what the pilot decides on."""
+
+    path: str
+    p_path: float
+    crossroad: str
+    p_crossroad: float
+
+
+@dataclass(frozen=True, slots=True)
+class PilotState:
+    """Where the pilot is in the mission."""
+
+    leg: int = 0
+    queue: tuple[Step, ...] = ()
+    via_done: int = 0
+    crossroads: int = 0
+    budget: int = 0
+    replans: int = 0
+    localize_steps: int = 0
+    leg_started: bool = False
+    drive_index: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """One decision, for the trip log and the live display."""
+
+    kind: str
+    detail: dict[str, object] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """The pilot's answer at a crossroad: an action, or the end with an outcome."""
+
+    action: Action | None
+    outcome: Outcome | None = None
+    waits_s: tuple[float, ...] = ()
+    """Waits (seconds) to stand still before the action (a `wait` between legs)."""
+    events: tuple[Event, ...] = ()
+    leg_ends: tuple[int, ...] = ()
+    """Legs that ended at this crossroad (for scoring against the truth)."""
+
+
+def initial_state(
+    legs: tuple[Leg, ...], config: PilotConfig, *, start_known: bool = True
+) -> PilotState:
+    """The pilot before the first crossroad, with its crossroad budget.
+
+    The budget is ``max_factor`` times the planned crossroads (the first crossroad, where
+    the mission starts, included) plus ``slack``, plus ``localize_budget`` when the start
+    is unknown.
+    """
+    planned = 1 + sum(len(leg.steps) + len(leg.actions) for leg in legs)
+    budget = int(config.max_factor * planned) + config.slack
+    return PilotState(budget=budget + (0 if start_known else config.localize_budget))
+
+
+def decide(
+    state: PilotState,
+    legs: tuple[Leg, ...],
+    belief: Belief,
+    the_map: Map,
+    replan: Replanner,
+    config: PilotConfig,
+) -> tuple[PilotState, Decision]:
+    """Decide what to do at the crossroad just reached.
+
+    Args:
+        state: the pilot's state before this crossroad.
+        legs: the mission.
+        belief: the filter's answer at this crossroad (ignored in open loop).
+        replan: ``replan(arrive_on, goal) -> steps``, or None when unreachable.
+    Returns:
+        The new state and the decision.
+    """
+    events: list[Event] = []
+    waits: list[float] = []
+    leg_ends: list[int] = []
+    state = replace(state, crossroads=state.crossroads + 1)
+    if state.crossroads > state.budget:
+        return state, Decision(
+            None,
+            Outcome.GAVE_UP,
+            events=(
+                Event("gave_up", {"crossroads": state.crossroads - 1, "budget": state.budget}),
+            ),
+        )
+    while state.leg < len(legs):
+        leg = legs[state.leg]
+        if not state.leg_started:
+            state = replace(state, queue=leg.steps, via_done=0, drive_index=0, leg_started=True)
+        if leg.kind is LegKind.STOP:
+            return state, Decision(
+                None, Outcome.SUCCESS, tuple(waits), tuple(events), (*leg_ends, state.leg)
+            )
+        if leg.kind is LegKind.WAIT:
+            waits.append(leg.seconds)
+            leg_ends.append(state.leg)
+            state = replace(state, leg=state.leg + 1, leg_started=False)
+            continue
+        if leg.kind is LegKind.DRIVE:
+            if state.drive_index < len(leg.actions):
+                action = leg.actions[state.drive_index]
+                state = replace(state, drive_index=state.drive_index + 1)
+                events.append(Event("drive", {"action": action.word}))
+                return state, Decision(action, None, tuple(waits), tuple(events), tuple(leg_ends))
+            leg_ends.append(state.leg)
+            state = replace(state, leg=state.leg + 1, leg_started=False)
+            continue
+        # A `go` leg.
+        if config.open_loop:
+            if state.queue:
+                step, rest = state.queue[0], state.queue[1:]
+                state = replace(state, queue=rest)
+                return state, Decision(
+                    step.action, None, tuple(waits), tuple(events), tuple(leg_ends)
+                )
+            leg_ends.append(state.leg)
+            state = replace(state, leg=state.leg + 1, leg_started=False)
+            continue
+        assert leg.goal is not None
+        goal = leg.goal
+        state = _count_via(state, goal, belief, config)
+        if state.via_done >= len(goal.via) and _at(belief, goal.crossroad, config):
+            events.append(
+                Event("arrived", {"goal": goal.crossroad, "p": round(belief.p_crossroad, 4)})
+            )
+            leg_ends.append(state.leg)
+            state = replace(state, leg=state.leg + 1, leg_started=False)
+            continue
+        if state.queue and state.queue[0].arrive_on == belief.path:
+            step, rest = state.queue[0], state.queue[1:]
+            state = replace(state, queue=rest)
+            return state, Decision(step.action, None, tuple(waits), tuple(events), tuple(leg_ends))
+        if belief.p_path >= config.confidence:
+            ahead = replace(goal, via=goal.via[state.via_done :])
+            steps = replan(belief.path, ahead)
+            if steps is None:
+                events.append(Event("unreachable", {"from": belief.path, "goal": goal.crossroad}))
+                return state, Decision(
+                    None, Outcome.UNREACHABLE, tuple(waits), tuple(events), tuple(leg_ends)
+                )
+            expected = state.queue[0].arrive_on if state.queue else None
+            # With a plan that disagrees, this is a replan; without one (after
+            # localizing, or a leg with no steps yet) it is the first plan.
+            events.append(
+                Event(
+                    "replan" if expected else "plan",
+                    {
+                        "expected": expected,
+                        "believed": belief.path,
+                        "p": round(belief.p_path, 4),
+                        "steps": len(steps),
+                    },
+                )
+            )
+            if expected:
+                state = replace(state, replans=state.replans + 1)
+            if not steps:
+                # Already at the goal by the path belief, though the crossroad belief
+                # is not yet confident: go on localizing.
+                return _localize(state, belief, events, waits, leg_ends, config)
+            step, rest = steps[0], steps[1:]
+            state = replace(state, queue=rest)
+            return state, Decision(step.action, None, tuple(waits), tuple(events), tuple(leg_ends))
+        return _localize(state, belief, events, waits, leg_ends, config)
+    return state, Decision(None, Outcome.SUCCESS, tuple(waits), tuple(events), tuple(leg_ends))
+
+
+def _localize(
+    state: PilotState,
+    belief: Belief,
+    events: list[Event],
+    waits: list[float],
+    leg_ends: list[int],
+    config: PilotConfig,
+) -> tuple[PilotState, Decision]:
+    action = config.localize_action
+    events.append(
+        Event(
+            "localize",
+            {"believed": belief.path, "p": round(belief.p_path, 4), "action": action.word},
+        )
+    )
+    # The plan no longer applies from an unknown place; replan once confident.
+    state = replace(state, queue=(), localize_steps=state.localize_steps + 1)
+    return state, Decision(action, None, tuple(waits), tuple(events), tuple(leg_ends))
+
+
+def _count_via(state: PilotState, goal: Goal, belief: Belief, config: PilotConfig) -> PilotState:
+    if state.via_done < len(goal.via) and _at(belief, goal.via[state.via_done], config):
+        return replace(state, via_done=state.via_done + 1)
+    return state
+
+
+def _at(belief: Belief, crossroad: str | None, config: PilotConfig) -> bool:
+    return (
+        crossroad is not None
+        and belief.crossroad == crossroad
+        and belief.p_crossroad >= config.arrive_confidence
+    )

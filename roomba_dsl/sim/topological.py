@@ -1,0 +1,100 @@
+"""TopologicalRobot: a simulated robot that lives on the map's directed paths.
+
+At a crossroad it samples the turn it really takes from the map's transition model
+(:meth:`Map.exits`: Table 1 over the branches that exist) given the commanded action;
+along a path it produces noisy odometry from the reference geometry with the project's
+one noise model (:mod:`roomba_dsl.sim.noise`: UMBmark systematic errors, random slip,
+turn slip, line re-acquisition offset, encoder quantization). Seeded: the same seed
+gives the same trial. It knows the truth and reports it in each Segment for scoring;
+the executor never decides on it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from roomba_dsl.execute.robot import Segment, SegmentEnd
+from roomba_dsl.localize.odometry import Pose
+from roomba_dsl.localize.profile import RobotProfile
+from roomba_dsl.map.model import Action, Map, Turn
+from roomba_dsl.sim.noise import NoiseModel, Track, drive_segment
+
+
+class TopologicalRobot:
+    """A Robot on the map, for dry-runs and Monte Carlo trials.
+
+    Args:
+        the_map: the map it drives on.
+        start: the directed path it is driving at the start (toward its arrival).
+        rng: its random source; pass ``np.random.default_rng(seed)``.
+        profile: wheel base, encoder resolution, speeds.
+        noise: the odometry noise model; :meth:`NoiseModel.noiseless` for perfect odometry.
+        perfect_turns: take the commanded turn always (the paper's Sec. 5 tour).
+    """
+
+    def __init__(
+        self,
+        the_map: Map,
+        start: str,
+        rng: np.random.Generator,
+        profile: RobotProfile,
+        noise: NoiseModel | None = None,
+        *,
+        perfect_turns: bool = False,
+    ) -> None:
+        self._map = the_map
+        self._rng = rng
+        self._profile = profile
+        self._noise = noise or NoiseModel()
+        self._perfect = perfect_turns
+        self._next = start
+        self._arrived: str | None = None
+        self._turn: Turn | None = None
+        self._track = Track(pose=Pose(0.0, 0.0, 0.0))
+        self.waited_s = 0.0
+        self.true_start = start
+
+    @property
+    def true_path(self) -> str | None:
+        """The directed path it last arrived on (None before the first drive)."""
+        return self._arrived
+
+    @property
+    def pose(self) -> Pose:
+        """Where its odometry thinks it is."""
+        return self._track.pose
+
+    def drive_to_crossroad(self) -> Segment:
+        driving = self._next
+        geometry = self._map.directed_paths[driving].geometry
+        samples, self._track = drive_segment(
+            geometry, self._track, self._rng, self._profile, self._noise
+        )
+        self._arrived = driving
+        turn, self._turn = self._turn, None
+        return Segment(samples, SegmentEnd.CROSSROAD, true_path=driving, true_turn=turn)
+
+    def perform(self, action: Action) -> None:
+        if self._arrived is None:
+            raise RuntimeError("perform() before the robot reached a crossroad")
+        exits = self._map.exits(self._arrived, action)
+        if self._perfect:
+            chosen = next((e for e in exits if e.turn is action.intended_turn), None)
+            if chosen is None:  # no such branch: the robot does what the map says happens
+                chosen = max(exits, key=lambda e: e.p)
+        else:
+            p = np.fromiter((e.p for e in exits), dtype=float, count=len(exits))
+            chosen = exits[int(self._rng.choice(len(exits), p=p / p.sum()))]
+        self._next = chosen.depart_on.name
+        self._turn = chosen.turn
+
+    def kidnap(self, directed_path: str) -> None:
+        """Pick the robot up and put it on ``directed_path`` (its odometry does not know)."""
+        self._next = directed_path
+        self._turn = None
+
+    def wait(self, seconds: float) -> None:
+        self.waited_s += seconds
+
+    def stop(self) -> None:
+        return None
