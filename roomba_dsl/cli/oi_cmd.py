@@ -12,6 +12,7 @@ from types import FrameType
 from typing import Any
 
 from roomba_dsl.errors import ProtocolError, UsageError
+from roomba_dsl.robot import capture as captures
 from roomba_dsl.robot import oi
 
 
@@ -52,13 +53,14 @@ def register(top: Any, groups: dict[str, Any]) -> None:
         "decode",
         help="decode the stream frames in a captured byte stream",
         description=(
-            "Print every valid OI stream frame in CAPTURE (raw bytes, e.g. written by "
-            "pyserial's spy://PORT?file=CAPTURE&raw) as its packets' values, and count the "
-            "bytes that had to be skipped. The packet list comes from the Stream command "
-            "in the capture, or from --packets."
+            "Print every valid OI stream frame in CAPTURE as its packets' values, and "
+            "count the bytes that had to be skipped. CAPTURE is raw bytes read from the "
+            "robot (possibly with the sent bytes mixed in), or the hexdump pyserial's "
+            "spy://PORT?file=CAPTURE writes. The packet list comes from the Stream "
+            "command in the capture, or from --packets."
         ),
     )
-    decode.add_argument("capture", metavar="CAPTURE", help="a file of raw bytes")
+    decode.add_argument("capture", metavar="CAPTURE", help="raw bytes or a spy:// hexdump")
     decode.add_argument(
         "--packets", metavar="IDS", help="comma-separated packet ids streamed, e.g. 7,29,43"
     )
@@ -153,7 +155,7 @@ def _decode(args: argparse.Namespace) -> int:
         raise UsageError(f"{args.capture}: cannot read: {exc.strerror or exc}") from exc
     if not data:
         raise ProtocolError(f"{args.capture}: the capture is empty")
-    capture = oi.decode_capture(data, packets)
+    capture = captures.decode(data, packets)
     if not capture.segments:
         raise UsageError(
             f"{args.capture}: no Stream command (148) in the capture to say which packets "
@@ -182,7 +184,7 @@ def _decode(args: argparse.Namespace) -> int:
         )
     print(
         f"{frames} frame{'s' if frames != 1 else ''}, {capture.skipped_bytes} of "
-        f"{capture.total_bytes} bytes skipped",
+        f"{capture.total_bytes} received bytes skipped ({capture.form} capture)",
         file=sys.stderr,
     )
     return 0
