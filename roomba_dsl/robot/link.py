@@ -38,7 +38,7 @@ from roomba_dsl.robot.oi import Frame, OIMode
 
 SENSOR_PACKETS: tuple[int, ...] = (7, 28, 29, 30, 31, 35, 43, 44, 45, 106)
 """What a line follower streams: bumps, the four cliff signals, the mode, the encoders,
-the light bumper and its six signals (group 106). 38 bytes a frame."""
+the light bumper and its six signals (group 106). 40 bytes a frame."""
 
 WATCHDOG_FRAMES = 14
 """No valid frame for this many frame periods (about 200 ms) stops the wheels."""
