@@ -1,10 +1,226 @@
-"""Commands of this area (filled in by its issue)."""
+"""`roomba-dsl dry-run`: a mission on the simulated robot, once (a readable log) or many
+times (Monte Carlo), closed loop or open loop."""
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
+import time
 from typing import Any
+
+from roomba_dsl.cli.inputs import compile_mission_file
+from roomba_dsl.cli.render import print_diagnostics
+from roomba_dsl.errors import UsageError
+from roomba_dsl.execute.dryrun import DryRun
+from roomba_dsl.execute.executor import CrossroadReport, RunResult
+from roomba_dsl.execute.stats import Summary
+from roomba_dsl.execute.triplog import TripLogWriter
+from roomba_dsl.localize.profile import load_profile
+from roomba_dsl.sim.noise import NoiseModel
 
 
 def register(top: Any, groups: dict[str, Any]) -> None:
-    """Add this module's sub-commands to the parser."""
-    del top, groups
+    """Add `dry-run`."""
+    del groups
+    p = top.add_parser(
+        "dry-run",
+        help="run a mission on the simulated robot (once, or --trials N Monte Carlo)",
+        description="Compile a mission and run it on the topological simulator: turns "
+        "drawn from the map's reliability table, noisy odometry, the Bayes filter and "
+        "replanning of the real executor. Exit 0 when it succeeded (Monte Carlo: always, "
+        "the figures are the result), 1 when the mission is wrong or the single trial "
+        "failed, 2 for usage errors, 130 when interrupted.",
+    )
+    p.add_argument("mission", metavar="MISSION")
+    p.add_argument("--map", metavar="MAP", help="the map file (wins over the mission's)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first trial (default 0)")
+    p.add_argument("--trials", type=int, default=1, help="number of trials (default 1)")
+    p.add_argument(
+        "--open-loop",
+        action="store_true",
+        help="run the plan blind: no belief checks, no replanning (paper Sec. 5)",
+    )
+    p.add_argument(
+        "--perfect-turns",
+        action="store_true",
+        help="the robot always takes the commanded turn (odometry still drifts)",
+    )
+    p.add_argument("--perfect-odometry", action="store_true", help="no odometry noise")
+    p.add_argument("--profile", metavar="FILE", help="robot profile YAML (default Roomba 521)")
+    p.add_argument("--plot", metavar="FILE", help="draw the trial (or the histogram) to PNG/SVG")
+    p.add_argument("--log", metavar="FILE", help="write the single trial's trip log (JSONL)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(handler=_dry_run)
+
+
+def _dry_run(args: argparse.Namespace) -> int:
+    if args.trials < 1:
+        raise UsageError(f"--trials {args.trials}: need at least 1")
+    if args.seed < 0:
+        raise UsageError(f"--seed {args.seed}: seeds are 0 or more")
+    if args.log and args.trials > 1:
+        raise UsageError("--log writes one trial's trip log", hint="drop --trials or --log")
+    compiled = compile_mission_file(args.mission, args.map)
+    if not args.json:
+        print_diagnostics(compiled.warnings)
+    noise = NoiseModel.noiseless() if args.perfect_odometry else NoiseModel()
+    run = DryRun.prepare(
+        compiled.plan,
+        compiled.the_map,
+        load_profile(args.profile),
+        open_loop=args.open_loop,
+        noise=noise,
+    )
+    if args.trials == 1:
+        return _single(args, run)
+    return _monte_carlo(args, run)
+
+
+def _single(args: argparse.Namespace, run: DryRun) -> int:
+    log = TripLogWriter(args.log) if args.log else None
+    try:
+        return _single_logged(args, run, log)
+    finally:
+        if log:
+            log.abort()  # a no-op after close(); keeps FILE.partial if the run broke
+
+
+def _single_logged(args: argparse.Namespace, run: DryRun, log: TripLogWriter | None) -> int:
+    show = None if args.json else _print_crossroad
+    if show:
+        mode = "open loop" if args.open_loop else "closed loop"
+        print(f"{args.mission}: one trial, seed {args.seed}, {mode}, map {run.the_map.name}")
+        print(f"{'#':>3}  {'true path':<10} {'real turn':<9} {'belief (top 3)':<44} decision")
+    result = run.trial(
+        args.seed,
+        log=log,
+        on_crossroad=show,
+        keep_samples=bool(args.plot),
+        perfect_turns=args.perfect_turns,
+    )
+    if log:
+        log.close(_outcome_word(result))
+    if args.plot:
+        from roomba_dsl.viz.trip_plot import plot_trial
+
+        plot_trial(run.the_map, result, args.plot, title=f"{args.mission} (seed {args.seed})")
+    if args.json:
+        print(json.dumps(_trial_json(result), indent=2))
+    else:
+        acc = result.localization_accuracy
+        print(
+            f"outcome: {_outcome_word(result)} after {result.crossroads} crossroads, "
+            f"{result.replans} replans, {result.localize_steps} localizing steps"
+            + (f", localization accuracy {acc:.0%}" if acc is not None else "")
+        )
+        if args.plot:
+            print(f"wrote {args.plot}")
+        if args.log:
+            print(f"wrote {args.log}")
+    return 0 if result.truly_succeeded else 1
+
+
+def _print_crossroad(report: CrossroadReport) -> None:
+    belief = "  ".join(f"{name} {p:.2f}" for name, p in report.top)
+    decision = report.decision
+    if decision.action is not None:
+        what = f"{decision.action.word} ({decision.action.code})"
+    else:
+        what = f"end: {decision.outcome.value if decision.outcome else ''}"
+    notes = "".join(
+        f"  [{e.kind}{' ' + str(e.detail.get('believed', '')) if e.kind == 'replan' else ''}]"
+        for e in decision.events
+        if e.kind not in ("drive",)
+    )
+    turn = report.true_turn or "-"
+    print(f"{report.index:>3}  {report.true_path or '?':<10} {turn:<9} {belief:<44} {what}{notes}")
+
+
+def _outcome_word(result: RunResult) -> str:
+    if result.outcome.value == "success" and not result.truly_succeeded:
+        return "wrong_place"
+    return result.outcome.value
+
+
+def _trial_json(result: RunResult) -> dict[str, object]:
+    return {
+        "outcome": _outcome_word(result),
+        "success": result.truly_succeeded,
+        "crossroads": result.crossroads,
+        "replans": result.replans,
+        "localize_steps": result.localize_steps,
+        "localization_accuracy": result.localization_accuracy,
+        "steps": [
+            {
+                "crossroad": r.index,
+                "true_path": r.true_path,
+                "real_turn": r.true_turn,
+                "belief": [[n, round(p, 4)] for n, p in r.top],
+                "action": r.decision.action.word if r.decision.action else None,
+                "events": [{"kind": e.kind, **e.detail} for e in r.decision.events],
+            }
+            for r in result.reports
+        ],
+    }
+
+
+class _Progress:
+    """A progress bar on stderr, when stderr is a terminal."""
+
+    def __init__(self) -> None:
+        self.enabled = sys.stderr.isatty()
+        self.last = 0.0
+        self.start = time.monotonic()
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.monotonic()
+        if not self.enabled or (now - self.last < 0.1 and done < total):
+            return
+        self.last = now
+        width = 30
+        filled = int(width * done / total)
+        rate = done / max(now - self.start, 1e-9)
+        sys.stderr.write(
+            f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} trials ({rate:.0f}/s)"
+        )
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _monte_carlo(args: argparse.Namespace, run: DryRun) -> int:
+    progress = _Progress()
+    summary, complete = run.trials(args.trials, args.seed, progress=progress)
+    if progress.enabled and not complete:
+        sys.stderr.write("\n")
+    if args.plot:
+        from roomba_dsl.viz.trip_plot import plot_histogram
+
+        plot_histogram(summary, args.plot, title=f"{args.mission}: {summary.trials} trials")
+    if args.json:
+        doc = summary.to_json()
+        doc["complete"] = complete
+        doc["open_loop"] = args.open_loop
+        print(json.dumps(doc, indent=2))
+    else:
+        _print_summary(args, summary, complete)
+    return 0 if complete else 130
+
+
+def _print_summary(args: argparse.Namespace, s: Summary, complete: bool) -> None:
+    mode = "open loop" if args.open_loop else "closed loop"
+    note = "" if complete else f" (interrupted: {s.trials} of {args.trials} trials)"
+    seeds = f"{args.seed}..{args.seed + s.trials - 1}"
+    print(f"{args.mission}: {s.trials} trials, {mode}, seeds {seeds}{note}")
+    ci = f"{s.ci95[0]:.2%} .. {s.ci95[1]:.2%}"
+    print(f"  success rate          {s.success_rate:.2%}  (95% CI {ci})")
+    print(f"  crossroads driven     mean {s.mean_crossroads:.2f}, max {s.max_crossroads}")
+    print(f"  replans per trial     {s.replans_per_trial:.2f}")
+    print(f"  localizing steps      {s.localize_steps_per_trial:.2f} per trial")
+    if s.localization_accuracy is not None:
+        print(f"  localization accuracy {s.localization_accuracy:.2%} of crossroads")
+    outcomes = ", ".join(f"{k} {v}" for k, v in s.outcomes.items())
+    print(f"  outcomes              {outcomes}")
+    if args.plot:
+        print(f"wrote {args.plot}")

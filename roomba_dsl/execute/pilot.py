@@ -132,6 +132,8 @@ class PilotState:
     localize_steps: int = 0
     leg_started: bool = False
     drive_index: int = 0
+    expect: str | None = None
+    """The directed path the last planned action should have put the robot on."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -215,7 +217,7 @@ def decide(
         if leg.kind is LegKind.DRIVE:
             if state.drive_index < len(leg.actions):
                 action = leg.actions[state.drive_index]
-                state = replace(state, drive_index=state.drive_index + 1)
+                state = replace(state, drive_index=state.drive_index + 1, expect=None)
                 events.append(Event("drive", {"action": action.word}))
                 return state, Decision(action, None, tuple(waits), tuple(events), tuple(leg_ends))
             leg_ends.append(state.leg)
@@ -244,7 +246,7 @@ def decide(
             continue
         if state.queue and state.queue[0].arrive_on == belief.path:
             step, rest = state.queue[0], state.queue[1:]
-            state = replace(state, queue=rest)
+            state = replace(state, queue=rest, expect=step.depart_on)
             return state, Decision(step.action, None, tuple(waits), tuple(events), tuple(leg_ends))
         if belief.p_path >= config.confidence:
             ahead = replace(goal, via=goal.via[state.via_done :])
@@ -254,7 +256,7 @@ def decide(
                 return state, Decision(
                     None, Outcome.UNREACHABLE, tuple(waits), tuple(events), tuple(leg_ends)
                 )
-            expected = state.queue[0].arrive_on if state.queue else None
+            expected = state.queue[0].arrive_on if state.queue else state.expect
             # With a plan that disagrees, this is a replan; without one (after
             # localizing, or a leg with no steps yet) it is the first plan.
             events.append(
@@ -275,7 +277,7 @@ def decide(
                 # is not yet confident: go on localizing.
                 return _localize(state, belief, events, waits, leg_ends, config)
             step, rest = steps[0], steps[1:]
-            state = replace(state, queue=rest)
+            state = replace(state, queue=rest, expect=step.depart_on)
             return state, Decision(step.action, None, tuple(waits), tuple(events), tuple(leg_ends))
         return _localize(state, belief, events, waits, leg_ends, config)
     return state, Decision(None, Outcome.SUCCESS, tuple(waits), tuple(events), tuple(leg_ends))
@@ -297,7 +299,7 @@ def _localize(
         )
     )
     # The plan no longer applies from an unknown place; replan once confident.
-    state = replace(state, queue=(), localize_steps=state.localize_steps + 1)
+    state = replace(state, queue=(), expect=None, localize_steps=state.localize_steps + 1)
     return state, Decision(action, None, tuple(waits), tuple(events), tuple(leg_ends))
 
 

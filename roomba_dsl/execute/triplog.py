@@ -65,6 +65,21 @@ class TripLogWriter:
         self._out = None
         os.replace(self.partial, self.path)
 
+    def abort(self) -> None:
+        """Close without finishing: the ``.partial`` file stays, marked as incomplete."""
+        if self._out is None:
+            return
+        self.flush()
+        self._out.close()
+        self._out = None
+
+    def __enter__(self) -> TripLogWriter:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        # Only a finished run renames the log; anything else leaves FILE.partial.
+        self.abort()
+
     def _write(self, line: str) -> None:
         if self._out is None:
             raise RuntimeError("trip log already closed")

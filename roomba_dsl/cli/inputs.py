@@ -1,0 +1,72 @@
+"""Reading a mission and its map from the command line (shared by compile, dry-run, run)."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from roomba_dsl.errors import Diagnostic, Severity, UsageError
+from roomba_dsl.fileio import read_input_bytes
+from roomba_dsl.map.load import load_map
+from roomba_dsl.map.model import Map
+from roomba_dsl.mission.compile import compile_parsed, mission_map_path
+from roomba_dsl.mission.model import Plan
+from roomba_dsl.mission.parse import decode_mission, parse_mission
+
+MAX_MISSION_BYTES = 32_000_000
+
+
+@dataclass(frozen=True, slots=True)
+class CompiledMission:
+    """A mission compiled against its map, with where both came from."""
+
+    plan: Plan
+    the_map: Map
+    map_file: str
+    warnings: tuple[Diagnostic, ...]
+
+
+def read_mission_text(file: str) -> str:
+    """The mission file's text. Raises UsageError (unreadable, too large) or
+    MissionSyntaxError (not UTF-8)."""
+    data = read_input_bytes(file, "mission file", limit=MAX_MISSION_BYTES + 1)
+    if len(data) > MAX_MISSION_BYTES:
+        raise UsageError(f"{file}: larger than {MAX_MISSION_BYTES // 1_000_000} MB")
+    return decode_mission(data, file)
+
+
+def compile_mission_file(file: str, map_override: str | None) -> CompiledMission:
+    """Parse ``file``, find its map (``--map`` wins; a clash is warning W401), compile.
+
+    Raises:
+        UsageError: a file cannot be read, or there is no map.
+        MissionSyntaxError, MissionError, MapError: what is wrong, with spans.
+    """
+    mission = parse_mission(read_mission_text(file), file)
+    from_mission = mission_map_path(mission)
+    map_file = map_override or from_mission
+    if map_file is None:
+        raise UsageError(
+            f"{file}: no map", hint='add `map "path/to/map.yaml"` to the mission or pass --map'
+        )
+    warnings: list[Diagnostic] = []
+    stmt = mission.map_statement
+    if map_override and from_mission and stmt and not _same_file(map_override, from_mission):
+        warnings.append(
+            Diagnostic(
+                "W401",
+                f"--map {map_override} wins over the mission's map {stmt.path!r}",
+                stmt.span,
+                severity=Severity.WARNING,
+            )
+        )
+    the_map = load_map(map_file)
+    plan = compile_parsed(mission, the_map)
+    return CompiledMission(plan, the_map, map_file, (*warnings, *plan.warnings))
+
+
+def _same_file(a: str, b: str) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.normpath(a) == os.path.normpath(b)
