@@ -45,11 +45,7 @@ import numpy as np
 import numpy.typing as npt
 
 from roomba_dsl.localize.profile import LocalizationParams, RobotProfile
-from roomba_dsl.localize.shape import (
-    ReferenceBank,
-    log_likelihoods,
-    match_costs,
-)
+from roomba_dsl.localize.shape import ReferenceBank, log_likelihoods, shape_costs
 from roomba_dsl.map.model import Action, Map
 
 FloatArray = npt.NDArray[np.float64]
@@ -124,24 +120,29 @@ def predict(log_belief: FloatArray, transitions: Transitions, kidnap_p: float) -
     """Eq. 7 with the kidnap mixture: the prior after the commanded action.
 
     Args:
-        log_belief: normalised log belief over states (the path just driven).
+        log_belief: log belief over states (the path just driven).
         transitions: the commanded action's reverse transitions.
         kidnap_p: probability mass spread uniformly over all states.
     Returns:
-        The normalised log prior over the path about to be driven. A state no path
-        leads to under this action gets ``-inf`` when ``kidnap_p`` is 0.
+        The log prior over the path about to be driven, normalised when the belief
+        is (every state's exits sum to one, so mass is kept). A state no path leads to
+        under this action gets ``-inf`` when ``kidnap_p`` is 0. A belief without a
+        finite entry gives the uniform prior.
     """
     peak = float(np.max(log_belief))
     if not math.isfinite(peak):  # no usable belief: start over (the caller sees `reset` later)
         return uniform(log_belief.shape[0])
     weights = np.exp(log_belief - peak)  # in (0, 1]; states below e^-745 of the peak are 0
-    mass = np.einsum("qw,qw->q", transitions.prob, weights[transitions.src])
+    mass = (transitions.prob * weights[transitions.src]).sum(axis=1)
     if kidnap_p > 0.0:
         mass *= 1.0 - kidnap_p
         mass += kidnap_p * float(weights.sum()) / weights.shape[0]
-    with np.errstate(divide="ignore"):
         prior = np.log(mass)
-    return normalize(prior)[0]
+    else:
+        prior = np.full(mass.shape[0], -math.inf)
+        np.log(mass, out=prior, where=mass > 0.0)
+    prior += peak
+    return prior
 
 
 def correct(log_prior: FloatArray, log_likelihood: FloatArray) -> tuple[FloatArray, float, bool]:
@@ -293,12 +294,12 @@ class Localizer:
         rows = np.asarray(samples, dtype=float)
         xy = rows[:, 1:3] if rows.ndim == 2 and rows.shape[1] >= 3 else rows.reshape(-1, 2)
         p = self.params
-        with np.errstate(invalid="ignore"):
-            costs = match_costs(self.bank, xy, p.scale_min, p.scale_max)
-        costs = np.where(np.isfinite(costs), costs, math.inf)
+        # Per distinct shape, then expanded to the states (a grid has few shapes).
+        costs = shape_costs(self.bank, xy, p.scale_min, p.scale_max)
+        log_lik = log_likelihoods(costs, p.tau_m, p.gate_m)
         return Measurement(
-            log_likelihood=log_likelihoods(costs, p.tau_m, p.gate_m),
-            costs_m=costs,
+            log_likelihood=log_lik[self.bank.shape_of],
+            costs_m=costs[self.bank.shape_of],
             unmatched=bool(np.min(costs) > p.gate_m),
         )
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
@@ -59,17 +60,26 @@ def resample(xy: npt.ArrayLike, n: int) -> FloatArray:
         ``(n, 2)``; a polyline of no length gives ``n`` copies of its point.
     """
     points = np.asarray(xy, dtype=float).reshape(-1, 2)
-    steps = np.hypot(np.diff(points[:, 0]), np.diff(points[:, 1]))
-    arc = np.concatenate([[0.0], np.cumsum(steps)])
-    total = arc[-1]
+    arc = np.empty(points.shape[0])
+    arc[0] = 0.0
+    np.cumsum(np.hypot(np.diff(points[:, 0]), np.diff(points[:, 1])), out=arc[1:])
+    total = float(arc[-1])
     if total <= 0.0:
         return np.repeat(points[:1], n, axis=0)
-    keep = np.concatenate([[True], steps > 0.0])  # np.interp needs increasing x
-    arc, points = arc[keep], points[keep]
-    where = np.linspace(0.0, total, n)
-    return np.column_stack(
-        [np.interp(where, arc, points[:, 0]), np.interp(where, arc, points[:, 1])]
-    )
+    # Repeated points give repeated arc values; np.interp then picks either copy of
+    # what is the same point, so they need no removing.
+    where = _fractions(n) * total
+    out = np.empty((n, 2))
+    out[:, 0] = np.interp(where, arc, points[:, 0])
+    out[:, 1] = np.interp(where, arc, points[:, 1])
+    return out
+
+
+@lru_cache(maxsize=64)
+def _fractions(n: int) -> FloatArray:
+    fractions = np.linspace(0.0, 1.0, n)
+    fractions.flags.writeable = False
+    return fractions
 
 
 def path_length(xy: npt.ArrayLike) -> float:
@@ -158,40 +168,46 @@ def match_costs(
         xy: ``(k, 2)`` measured positions of the segment (any frame, k >= 1).
         scale_min, scale_max: the band the alignment's scale is clipped to.
     Returns:
-        ``(M,)`` costs in metres, in ``bank.names`` order; finite for any finite input.
+        ``(M,)`` costs in metres, in ``bank.names`` order; ``inf`` for every path
+        when ``xy`` has a non-finite value.
     """
-    return match_costs_resampled(bank, resample(xy, bank.points), scale_min, scale_max)
+    return shape_costs(bank, xy, scale_min, scale_max)[bank.shape_of]
 
 
-def match_costs_resampled(
-    bank: ReferenceBank, z: FloatArray, scale_min: float, scale_max: float
+def shape_costs(
+    bank: ReferenceBank, xy: npt.ArrayLike, scale_min: float = 0.95, scale_max: float = 1.05
 ) -> FloatArray:
-    """:func:`match_costs` for a segment already resampled to ``bank.points`` points."""
+    """Like :func:`match_costs`, per distinct shape of the bank (``(U,)``; expand with
+    ``bank.shape_of``): the filter works on these and expands only what it must."""
+    points = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if not np.isfinite(points).all():
+        return np.full(bank.shapes.shape[0], math.inf)
+    z = resample(points, bank.points)
     zc = z - z.mean(axis=0)
     zx, zy = zc[:, 0], zc[:, 1]
     # Columns: the measured points, and the same rotated by +90 degrees, interleaved as
     # the bank's flat rows, so one matrix product gives both sums for every reference:
     # dot = sum(rx zx + ry zy), cross = sum(ry zx - rx zy) (rotation angle atan2(cross, dot)).
     basis = np.empty((zc.size, 2))
-    basis[0::2, 0], basis[1::2, 0] = zx, zy
-    basis[0::2, 1], basis[1::2, 1] = -zy, zx
+    basis[0::2, 0] = zx
+    basis[1::2, 0] = zy
+    basis[0::2, 1] = -zy
+    basis[1::2, 1] = zx
     sums = bank.flat @ basis  # (U, 2): dot, cross
     norm = np.hypot(sums[:, 0], sums[:, 1])  # the best proper rotation's inner product
     energy = float(zc.ravel() @ zc.ravel())
     if energy > _TINY:
-        scale = np.clip(norm / energy, scale_min, scale_max)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cos = np.where(norm > _TINY, sums[:, 0] / norm, 1.0)
-            sin = np.where(norm > _TINY, sums[:, 1] / norm, 0.0)
-    else:  # a segment of no extent: nothing to rotate
-        scale = np.ones(len(sums))
-        cos, sin = scale, np.zeros(len(sums))
-    # fitted = s R(theta) z; as flat rows: a * basis[:, 0] + b * basis[:, 1]
-    coeff = np.column_stack([scale * cos, scale * sin])
+        # s R(theta) with s = clip(norm / energy) and (cos, sin) = sums / norm, as
+        # coefficients of the two basis columns; norm == 0 (no best rotation) gives 0.
+        coeff = (
+            sums * (np.clip(norm / energy, scale_min, scale_max) / np.maximum(norm, _TINY))[:, None]
+        )
+    else:  # a segment of no extent: nothing to rotate or scale
+        coeff = np.zeros_like(sums)
     residual = bank.flat - coeff @ basis.T  # (U, 2n)
     residual *= residual
     distances = np.sqrt(residual[:, 0::2] + residual[:, 1::2])
-    costs: FloatArray = distances.sum(axis=1)[bank.shape_of]
+    costs: FloatArray = distances.sum(axis=1)
     return costs
 
 
