@@ -133,7 +133,8 @@ def predict(log_belief: FloatArray, transitions: Transitions, kidnap_p: float) -
     if not math.isfinite(peak):  # no usable belief: start over (the caller sees `reset` later)
         return uniform(log_belief.shape[0])
     weights = np.exp(log_belief - peak)  # in (0, 1]; states below e^-745 of the peak are 0
-    mass = (transitions.prob * weights[transitions.src]).sum(axis=1)
+    mass: FloatArray = (transitions.prob * weights[transitions.src]).sum(axis=1)
+    prior: FloatArray
     if kidnap_p > 0.0:
         mass *= 1.0 - kidnap_p
         mass += kidnap_p * float(weights.sum()) / weights.shape[0]
