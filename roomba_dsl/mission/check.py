@@ -7,8 +7,9 @@ first), and unrolls ``repeat`` into the flat task list of the plan model. Proble
 collected, never raised one by one: the compiler reports them together with the
 planner's (which need the robot's state) in one pass.
 
-A statement with an error produces no task; the planner is told that the robot's
-state is unknown from there on (``lost_before``), so one mistake does not cascade.
+A statement with an error produces no task; the planner is told what is still known
+of the robot's state there (``unknown_before``: at the goal of a broken ``go`` whose
+goal is known, else nowhere), so one mistake does not cascade into more.
 
 Codes (errors E2xx, warnings W4xx):
     E201 unknown crossroad or station     E202 unknown directed path
@@ -26,7 +27,7 @@ from __future__ import annotations
 import difflib
 import itertools
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 from roomba_dsl.errors import Diagnostic, Severity, Span
@@ -61,8 +62,8 @@ _MOVES = (ast.Go, ast.Follow, ast.Drive, ast.Repeat)
 class CheckedMission:
     """A mission resolved against a map; ``errors`` empty means it can be planned.
 
-    ``lost_before`` holds task indices before which the robot's state is unknown
-    because a statement there had an error and produced no task.
+    ``unknown_before`` maps a task index to what is known of the robot before it,
+    where a statement with an error produced no task: the crossroad it is at, or None.
     """
 
     tasks: tuple[Task, ...]
@@ -72,7 +73,7 @@ class CheckedMission:
     map_file: str | None
     errors: tuple[Diagnostic, ...] = ()
     warnings: tuple[Diagnostic, ...] = ()
-    lost_before: frozenset[int] = field(default=frozenset())
+    unknown_before: Mapping[int, str | None] = field(default_factory=dict)
 
 
 def check_mission(mission: ast.Mission, map_: Map) -> CheckedMission:
@@ -222,7 +223,7 @@ class _Checker:
         if start_unknown:
             out.tasks.append(LocalizeTask(seen[ast.StartOn]))
         if not start_ok:
-            out.lost_before.add(0)
+            out.unknown_before[0] = None
         total = sum(_size(s) for s in mission.statements)
         if total > MAX_TASKS:
             biggest = max(
@@ -247,7 +248,7 @@ class _Checker:
             map_file=map_file,
             errors=tuple(self.errors),
             warnings=tuple(self.warnings),
-            lost_before=frozenset(out.lost_before),
+            unknown_before=dict(out.unknown_before),
         )
 
     def block(self, statements: Sequence[ast.Statement], out: _Output, *, top: bool) -> None:
@@ -273,7 +274,9 @@ class _Checker:
     def statement(self, stmt: ast.Statement, out: _Output) -> None:
         match stmt:
             case ast.Go():
-                out.add(self.go(stmt))
+                task = self.go(stmt)
+                goal = self.map.resolve_crossroad(stmt.goal.text)
+                out.add(task, at=goal)
             case ast.Follow():
                 out.add(self.follow(stmt))
             case ast.Drive():
@@ -400,7 +403,7 @@ class _Checker:
                 "to skip a block, comment it out with `#`" if count == 0 else None,
             )
             self.block(stmt.body, _Output(unroll=False), top=False)  # still check the body
-            out.lost_before.add(len(out.tasks))
+            out.unknown_before[len(out.tasks)] = None
             return
         body = _Output(unroll=out.unroll)
         self.block(stmt.body, body, top=False)
@@ -409,7 +412,7 @@ class _Checker:
         for _ in range(int(count)):
             base = len(out.tasks)
             out.tasks.extend(body.tasks)
-            out.lost_before.update(base + i for i in body.lost_before)
+            out.unknown_before.update({base + i: x for i, x in body.unknown_before.items()})
 
 
 class _Output:
@@ -417,12 +420,13 @@ class _Output:
 
     def __init__(self, *, unroll: bool = True) -> None:
         self.tasks: list[Task] = []
-        self.lost_before: set[int] = set()
+        self.unknown_before: dict[int, str | None] = {}
         self.unroll = unroll
 
-    def add(self, task: Task | None) -> None:
+    def add(self, task: Task | None, at: str | None = None) -> None:
+        """Add ``task``; None for a broken statement (after which the robot is ``at``)."""
         if task is None:
-            self.lost_before.add(len(self.tasks))
+            self.unknown_before[len(self.tasks)] = at
         else:
             self.tasks.append(task)
 

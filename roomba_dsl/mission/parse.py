@@ -32,8 +32,8 @@ from roomba_dsl.mission import ast
 
 # The common mistakes: a hint, and mistaken lines that fail where users fail.
 # match_examples picks a hint whose example stops in the same parser state as the
-# user's text (an example whose offending token is the same wins); order matters
-# only among hints for one state: the first is the fallback.
+# user's text: one whose offending token is the same, else one whose token has the
+# same type, else the first hint listed for that state (so generic hints go first).
 MISTAKES: tuple[tuple[str, tuple[str, ...]], ...] = (
     (
         "write `go to C` to go from wherever the robot is, or `go A -> C` to go from A",
@@ -45,17 +45,23 @@ MISTAKES: tuple[tuple[str, tuple[str, ...]], ...] = (
         ("go A => C", "go A - > C"),
     ),
     (
+        "one statement a line; after the goal of a `go` only `via`, `avoid` and `optimize` "
+        "may follow",
+        (
+            "go to A go to B",
+            "go A -> B stop",
+            "go to A B",
+            "go A -> C drive forward",
+            "go to A stop",
+        ),
+    ),
+    (
         "a `go` has one goal; name the crossroads on the way with `via`: `go A -> C via B`",
         ("go A -> B -> C", "go to B -> C"),
     ),
     (
         "separate the names with commas: `via B, C` or `avoid b, e2`",
         ("go A -> D via B C", "go A -> D avoid b c", "go to D via B C"),
-    ),
-    (
-        "one statement a line; after the goal of a `go` only `via`, `avoid` and `optimize` "
-        "may follow",
-        ("go to A go to B", "go A -> B stop", "go to A B", "go A -> C drive forward"),
     ),
     ("`wait` takes a number and a unit: `wait 5 s` (units s, ms, min)", ("wait 5\n", "wait 5")),
     ("`wait` takes a number and a unit: `wait 5 s`", ("wait s", "wait\n", "wait")),

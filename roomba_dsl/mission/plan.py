@@ -39,8 +39,9 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+import threading
 import weakref
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -103,6 +104,11 @@ def route_cost(steps: Iterable[Step], cost: Cost, map_: Map) -> float:
 _Sink = tuple[str, str]
 
 
+def _checked(turn: Turn | None) -> Turn:
+    assert turn is not None  # asked only for paths leaving where the arrival ends
+    return turn
+
+
 def _sink(crossroad: str) -> _Sink:
     # The node "arrived at crossroad X": every directed path ending at X leads to it
     # at no cost, so one search reaches the best of X's arrival paths.
@@ -134,42 +140,34 @@ class PlanningGraph:
         self._build(map_)
         self._heuristics: dict[Cost, _Landmarks | None] = {}
         self._blocked: dict[AvoidSet, frozenset[str]] = {}
+        self._lock = threading.Lock()
 
     # -- building ----------------------------------------------------------------------
 
     def _build(self, map_: Map) -> None:
-        graph = self._graph
-        graph.add_nodes_from(sorted(self._dest))
-        # Map.exits depends only on the crossroad's reliability table and which turns
-        # have a branch there; ask it once per such shape (a grid has a handful).
-        shapes: dict[tuple[int, frozenset[Turn]], dict[Turn, float]] = {}
+        self._graph.add_nodes_from(sorted(self._dest))
+        # Map.exits depends only on the crossroad's reliability table and the turns
+        # its branches give; ask it once per such shape (a grid has a handful).
+        shapes: dict[tuple[int, tuple[Turn, ...]], tuple[tuple[Action, float], ...]] = {}
+        edges: list[tuple[str, str, dict[str, Any]]] = []
         for name in sorted(self._dest):
             crossroad = self._dest[name]
             departing = map_.departing(crossroad)
-            turns = []
-            for dep in departing:
-                turn = map_.turn(name, dep.name)
-                assert turn is not None  # dep leaves the crossroad `name` arrives at
-                turns.append(turn)
-            table = map_.reliability_at(crossroad)
-            key = (id(table), frozenset(turns))
-            p_of = shapes.get(key)
-            if p_of is None:
-                p_of = {}
-                for turn in set(turns):
-                    action = Action.for_turn(turn)
-                    for ex in map_.exits(name, action):
-                        if ex.turn is turn:
-                            p_of[turn] = ex.p
-                shapes[key] = p_of
-            for dep, turn in zip(departing, turns, strict=True):
-                p = p_of[turn]
-                if p <= 0.0:
-                    continue
-                action = Action.for_turn(turn)
-                weights = edge_weights(action, p, self._length[dep.name])
-                graph.add_edge(name, dep.name, action=action, p=p, **weights)
-            graph.add_edge(name, _sink(crossroad), sink=True)
+            turns = tuple(_checked(map_.turn(name, dep.name)) for dep in departing)
+            key = (id(map_.reliability_at(crossroad)), turns)
+            shape = shapes.get(key)
+            if shape is None:
+                shape = tuple(
+                    (action, map_.p_turn(name, action, dep.name))
+                    for dep, turn in zip(departing, turns, strict=True)
+                    for action in (Action.for_turn(turn),)
+                )
+                shapes[key] = shape
+            for dep, (action, p) in zip(departing, shape, strict=True):
+                if p > 0.0:
+                    weights = edge_weights(action, p, self._length[dep.name])
+                    edges.append((name, dep.name, {"action": action, "p": p, **weights}))
+        self._graph.add_edges_from(edges)
 
     def _landmarks(self, cost: Cost) -> _Landmarks | None:
         if cost not in self._heuristics:
@@ -197,26 +195,37 @@ class PlanningGraph:
     def _search(
         self, source: str, target: str | _Sink, cost: Cost, blocked: frozenset[str]
     ) -> _Route | None:
-        key = _WEIGHT_KEY[cost]
-        target_is_sink = isinstance(target, tuple)
+        """A* from ``source`` to a directed path, or to any arrival at a crossroad.
 
-        def weight(u: Any, v: Any, data: dict[str, Any]) -> float | None:
-            if v.__class__ is tuple:  # a sink: only the target's counts
-                return 0.0 if v == target else None
-            if v in blocked:
-                return None
-            w: float = data[key]
-            return w
+        For a crossroad the search runs to a temporary node fed by the crossroad's
+        arrival paths (added, then removed, under a lock: the graph is shared and
+        otherwise never changes); a permanent sink per crossroad would cost every
+        expansion an edge.
+        """
+        key = _WEIGHT_KEY[cost]
+        weight: Any = key
+        if blocked:
+
+            def weight(u: Any, v: Any, data: dict[str, Any]) -> float | None:
+                return None if v in blocked else data.get(key, 0.0)
 
         landmarks = self._landmarks(cost)
-        heuristic = None
-        if landmarks is not None:
-            crossroad = target[1] if target_is_sink else self._dest[str(target)]
-            heuristic = landmarks.heuristic(crossroad)
-        try:
-            nodes = nx.astar_path(self._graph, source, target, heuristic=heuristic, weight=weight)
-        except nx.NetworkXNoPath:
-            return None
+        crossroad = target[1] if isinstance(target, tuple) else self._dest[target]
+        heuristic = landmarks.heuristic(crossroad) if landmarks is not None else None
+        with self._lock:
+            if isinstance(target, tuple):
+                self._graph.add_edges_from(
+                    (a, target, {key: 0.0}) for a in self._arriving[crossroad] if a not in blocked
+                )
+            try:
+                nodes = nx.astar_path(
+                    self._graph, source, target, heuristic=heuristic, weight=weight
+                )
+            except (nx.NetworkXNoPath, nx.NodeNotFound):
+                return None
+            finally:
+                if isinstance(target, tuple) and target in self._graph:
+                    self._graph.remove_node(target)
         paths = tuple(n for n in nodes if isinstance(n, str))
         total = sum(self._graph.edges[a, b][key] for a, b in itertools.pairwise(paths))
         return _Route(total, paths)
@@ -467,7 +476,7 @@ def build_plan(
         cost=cost,
         warnings=warnings,
         first_task=first_task,
-        lost_before=frozenset(),
+        unknown_before={},
     )
 
 
@@ -483,11 +492,11 @@ def build_plan_checked(map_: Map, checked: CheckedMission) -> Plan:
         start=checked.start,
         assume_start=checked.start is None
         and not checked.start_unknown
-        and 0 not in checked.lost_before,
+        and 0 not in checked.unknown_before,
         cost=checked.cost,
         warnings=checked.warnings,
         first_task=0,
-        lost_before=checked.lost_before,
+        unknown_before=checked.unknown_before,
     )
 
 
@@ -500,10 +509,10 @@ def _build(
     cost: Cost,
     warnings: Iterable[Diagnostic],
     first_task: int,
-    lost_before: frozenset[int],
+    unknown_before: Mapping[int, str | None],
 ) -> Plan:
     planner = _Planner(map_, tasks, warnings)
-    planner.lost_before = lost_before
+    planner.unknown_before = unknown_before
     state: _State
     if start is not None:
         state = _Arriving(start)
@@ -514,7 +523,7 @@ def _build(
         state = _Arriving(chosen) if chosen is not None else _Lost(localizing=False)
         start = chosen
     else:
-        state = _Lost(localizing=False, silent=0 in lost_before)
+        state = _Lost(localizing=False, silent=0 in unknown_before)
     localize_first = start is None and isinstance(state, _Lost) and state.localizing
     planner.produce = start is not None
     planner.run(state, first_task)
@@ -574,17 +583,17 @@ class _Planner:
         self.events: list[Event] = []
         self.errors: list[Diagnostic] = []
         self.warnings: list[Diagnostic] = list(warnings)
-        self._seen: set[tuple[str, str, Span | None]] = set()
+        self._seen: set[tuple[str, Span]] = set()
         self._routes: dict[tuple[str, Goal], tuple[Step, ...] | PlanError] = {}
-        self.lost_before: frozenset[int] = frozenset()
+        self.unknown_before: Mapping[int, str | None] = {}
         self.produce = True
         """False while the start is unknown: check what can be checked, emit no steps."""
 
     def _report(self, code: str, message: str, span: Span, hint: str | None = None) -> None:
         # A statement inside a repeat runs many times; say each problem once.
-        if (code, message, span) in self._seen:
+        if (code, span) in self._seen:
             return
-        self._seen.add((code, message, span))
+        self._seen.add((code, span))
         diag = Diagnostic(code, message, span, hint)
         if code.startswith("W"):
             self.warnings.append(dataclasses.replace(diag, severity=Severity.WARNING))
@@ -659,8 +668,9 @@ class _Planner:
     def run(self, state: _State, first_task: int) -> None:
         for index in range(first_task, len(self.tasks)):
             task = self.tasks[index]
-            if index in self.lost_before:
-                state = _Lost(localizing=False, silent=True)
+            if index in self.unknown_before:
+                at = self.unknown_before[index]
+                state = _At(at) if at is not None else _Lost(localizing=False, silent=True)
             if len(self.steps) > MAX_STEPS:
                 self._report(
                     "E307",
@@ -724,14 +734,14 @@ class _Planner:
                     f"write `go to {goal.crossroad}` to go from wherever the robot is",
                 )
                 return _At(goal.crossroad)
+        if isinstance(state, _At):
+            self._reachable_from(state.crossroad, task)
+            return _At(goal.crossroad)
         if not isinstance(state, _Arriving) or not self.produce:
             return _At(goal.crossroad)
         route = self._route(state.path, goal)
         if isinstance(route, PlanError):
-            hint = None
-            if goal.avoid:
-                hint = f"`avoid {', '.join(goal.avoid.names())}` cuts it off; avoid less"
-            self._report("E302", str(route), task.span, hint)
+            self._report("E302", str(route), task.span, self._cut_off_hint(goal))
             return _At(goal.crossroad)
         if not route and not goal.via:
             self._report(
@@ -742,11 +752,34 @@ class _Planner:
         self.steps.extend(dataclasses.replace(s, task=index) for s in route)
         return _Arriving(route[-1].depart_on) if route else state
 
+    def _reachable_from(self, crossroad: str, task: GoTask) -> None:
+        """E302 when no arrival at ``crossroad`` has a route to the goal."""
+        failure: PlanError | None = None
+        for arrival in self.map.arriving(crossroad):
+            route = self._route(arrival.name, task.goal)
+            if not isinstance(route, PlanError):
+                return
+            failure = route
+        if failure is not None:
+            goal = task.goal
+            where = f" avoiding {', '.join(goal.avoid.names())}" if goal.avoid else ""
+            self._report(
+                "E302",
+                f"no route from {crossroad} to {goal.crossroad}{where}",
+                task.span,
+                self._cut_off_hint(goal),
+            )
+
+    def _cut_off_hint(self, goal: Goal) -> str | None:
+        if not goal.avoid:
+            return None
+        return f"`avoid {', '.join(goal.avoid.names())}` cuts it off; avoid less"
+
     def _follow(self, index: int, task: FollowTask, state: _State) -> _State:
         first = self.map.directed_path(task.paths[0])
         if isinstance(state, _Lost):
             self._lost(task, state, "`follow`")
-            return _Arriving(task.paths[-1])
+            return _Lost(localizing=state.localizing, silent=True)
         here = (
             self.map.directed_path(state.path).destination
             if isinstance(state, _Arriving)
