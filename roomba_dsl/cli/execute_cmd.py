@@ -71,6 +71,7 @@ def _dry_run(args: argparse.Namespace) -> int:
         load_profile(args.profile),
         open_loop=args.open_loop,
         noise=noise,
+        perfect_turns=args.perfect_turns,
     )
     if args.trials == 1:
         return _single(args, run)
@@ -97,7 +98,6 @@ def _single_logged(args: argparse.Namespace, run: DryRun, log: TripLogWriter | N
         log=log,
         on_crossroad=show,
         keep_samples=bool(args.plot),
-        perfect_turns=args.perfect_turns,
     )
     if log:
         log.close(_outcome_word(result))
@@ -109,6 +109,8 @@ def _single_logged(args: argparse.Namespace, run: DryRun, log: TripLogWriter | N
         print(json.dumps(_trial_json(result), indent=2))
     else:
         acc = result.localization_accuracy
+        if result.drift_m is not None:
+            print(f"odometry drift at the end: {result.drift_m:.2f} m")
         print(
             f"outcome: {_outcome_word(result)} after {result.crossroads} crossroads, "
             f"{result.replans} replans, {result.localize_steps} localizing steps"
@@ -220,6 +222,9 @@ def _print_summary(args: argparse.Namespace, s: Summary, complete: bool) -> None
     print(f"  localizing steps      {s.localize_steps_per_trial:.2f} per trial")
     if s.localization_accuracy is not None:
         print(f"  localization accuracy {s.localization_accuracy:.2%} of crossroads")
+    if s.drift_mean_m is not None and s.drift_p90_m is not None:
+        drift = f"mean {s.drift_mean_m:.2f} m, 90th percentile {s.drift_p90_m:.2f} m"
+        print(f"  odometry drift at end {drift} (paper: 0.6 m over its tour)")
     outcomes = ", ".join(f"{k} {v}" for k, v in s.outcomes.items())
     print(f"  outcomes              {outcomes}")
     if args.plot:

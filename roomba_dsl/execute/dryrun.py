@@ -55,6 +55,8 @@ class DryRun:
     profile: RobotProfile
     noise: NoiseModel
     config: PilotConfig
+    perfect_turns: bool = False
+    """The robot always takes the commanded turn (odometry still drifts)."""
 
     @classmethod
     def prepare(
@@ -66,6 +68,7 @@ class DryRun:
         open_loop: bool = False,
         noise: NoiseModel | None = None,
         config: PilotConfig | None = None,
+        perfect_turns: bool = False,
     ) -> DryRun:
         config = config or PilotConfig()
         if open_loop != config.open_loop:
@@ -79,6 +82,7 @@ class DryRun:
             profile=profile,
             noise=noise or NoiseModel(),
             config=config,
+            perfect_turns=perfect_turns,
         )
 
     def true_start(self, rng: np.random.Generator) -> str:
@@ -97,15 +101,14 @@ class DryRun:
         on_crossroad: Callable[[CrossroadReport], None] | None = None,
         keep_reports: bool = True,
         keep_samples: bool = False,
-        perfect_turns: bool = False,
     ) -> RunResult:
         """One seeded trial; the same seed gives the same trial."""
         rng = np.random.default_rng(seed)
         start = self.true_start(rng)
         robot = TopologicalRobot(
-            self.the_map, start, rng, self.profile, self.noise, perfect_turns=perfect_turns
+            self.the_map, start, rng, self.profile, self.noise, perfect_turns=self.perfect_turns
         )
-        return execute(
+        result = execute(
             self.legs,
             self.the_map,
             robot,
@@ -118,6 +121,7 @@ class DryRun:
             keep_reports=keep_reports,
             keep_samples=keep_samples,
         )
+        return replace(result, drift_m=robot.drift_m)
 
     def trials(
         self,

@@ -69,9 +69,12 @@ class RunResult:
     believed_paths: tuple[str, ...] = ()
     """The filter's most likely directed path at each crossroad."""
     legs_reached: tuple[bool, ...] | None = None
-    """Per `go` leg that ended: did the robot really stand at its goal (sims only)."""
+    """Per leg that ended: was the robot really where the leg meant (sims only): at a
+    `go`'s goal crossroad, on the last path of a `drive`'s compiled actions."""
     detail: str = ""
     samples: tuple[np.ndarray, ...] = field(default=(), repr=False)
+    drift_m: float | None = None
+    """Odometry end versus the true end, metres (simulators only)."""
 
     @property
     def truly_succeeded(self) -> bool:
@@ -146,11 +149,8 @@ def execute(
                 truth_known = False
             else:
                 true_paths.append(segment.true_path)
-            for leg_index in decision.leg_ends:
-                goal = legs[leg_index].goal
-                if goal is not None and segment.true_path is not None:
-                    at = the_map.directed_paths[segment.true_path].destination
-                    reached.append(at == goal.crossroad)
+            if segment.true_path is not None:
+                reached.extend(_reached(legs, decision.leg_ends, segment.true_path, the_map))
             report = CrossroadReport(
                 index=state.crossroads,
                 true_path=segment.true_path,
@@ -193,6 +193,20 @@ def execute(
         detail=detail,
         samples=tuple(samples_kept),
     )
+
+
+def _reached(
+    legs: tuple[Leg, ...], ended: tuple[int, ...], true_path: str, the_map: Map
+) -> list[bool]:
+    """For each leg that ended here: is the robot really where the leg meant it to be?"""
+    out = []
+    for index in ended:
+        leg = legs[index]
+        if leg.goal is not None:
+            out.append(the_map.directed_paths[true_path].destination == leg.goal.crossroad)
+        elif leg.end_path is not None:
+            out.append(true_path == leg.end_path)
+    return out
 
 
 def _log_crossroad(

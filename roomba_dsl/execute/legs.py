@@ -35,7 +35,8 @@ def legs_from_plan(plan: Plan, the_map: Map) -> tuple[Leg, ...]:
             end = the_map.directed_paths[task.paths[-1]].destination
             legs.append(Leg(LegKind.GO, steps=steps, goal=Goal(end, cost=plan.cost)))
         elif isinstance(task, DriveTask):
-            legs.append(Leg(LegKind.DRIVE, actions=task.actions))
+            end = steps[-1].depart_on if steps else None
+            legs.append(Leg(LegKind.DRIVE, actions=task.actions, end_path=end))
         elif isinstance(task, WaitTask):
             legs.append(Leg(LegKind.WAIT, seconds=task.seconds))
         elif isinstance(task, StopTask):

@@ -73,6 +73,8 @@ class Leg:
     goal: Goal | None = None
     actions: tuple[Action, ...] = ()
     seconds: float = 0.0
+    end_path: str | None = None
+    """DRIVE legs: the directed path the compiled actions end on (to score the truth)."""
 
 
 Replanner = Callable[[str, Goal], "tuple[Step, ...] | None"]

@@ -42,6 +42,8 @@ class Summary:
     localization_accuracy: float | None
     outcomes: dict[str, int]
     crossroads: tuple[int, ...]
+    drift_mean_m: float | None = None
+    drift_p90_m: float | None = None
 
     def to_json(self) -> dict[str, object]:
         return {
@@ -57,6 +59,8 @@ class Summary:
                 None if self.localization_accuracy is None else round(self.localization_accuracy, 6)
             ),
             "outcomes": self.outcomes,
+            "drift_mean_m": None if self.drift_mean_m is None else round(self.drift_mean_m, 4),
+            "drift_p90_m": None if self.drift_p90_m is None else round(self.drift_p90_m, 4),
         }
 
 
@@ -85,6 +89,7 @@ def summarize(results: Iterable[RunResult]) -> Summary:
     successes = sum(run.truly_succeeded for run in runs)
     crossroads = tuple(run.crossroads for run in runs)
     n = len(runs)
+    drifts = sorted(run.drift_m for run in runs if run.drift_m is not None)
     return Summary(
         trials=n,
         successes=successes,
@@ -97,4 +102,6 @@ def summarize(results: Iterable[RunResult]) -> Summary:
         localization_accuracy=hits / total if total else None,
         outcomes=dict(sorted(outcomes.items())),
         crossroads=crossroads,
+        drift_mean_m=sum(drifts) / len(drifts) if drifts else None,
+        drift_p90_m=drifts[min(len(drifts) - 1, int(0.9 * len(drifts)))] if drifts else None,
     )

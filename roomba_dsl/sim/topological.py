@@ -11,6 +11,8 @@ the executor never decides on it.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from roomba_dsl.execute.robot import Segment, SegmentEnd
@@ -87,6 +89,26 @@ class TopologicalRobot:
             chosen = exits[int(self._rng.choice(len(exits), p=p / p.sum()))]
         self._next = chosen.depart_on.name
         self._turn = chosen.turn
+
+    @property
+    def drift_m(self) -> float | None:
+        """How far the odometry's end is from the true end, in the map frame.
+
+        The odometry starts at (0, 0) heading 0 where the start path begins; the map
+        frame puts that at the path's first point, heading along its first segment.
+        None before the first drive.
+        """
+        if self._arrived is None:
+            return None
+        first = self._map.directed_paths[self.true_start].geometry
+        (x0, y0), (x1, y1) = first[0], first[1]
+        angle = math.atan2(y1 - y0, x1 - x0)
+        pose = self._track.pose
+        c, s = math.cos(angle), math.sin(angle)
+        x = x0 + c * pose.x_m - s * pose.y_m
+        y = y0 + s * pose.x_m + c * pose.y_m
+        true_end = self._map.directed_paths[self._arrived].geometry[-1]
+        return math.dist((x, y), true_end)
 
     def kidnap(self, directed_path: str) -> None:
         """Pick the robot up and put it on ``directed_path`` (its odometry does not know)."""
