@@ -176,13 +176,18 @@ def test_noiseless_tour_with_perfect_turns_ends_where_it_started(paper_map: Map)
     # The paper's Sec. 5 tour: six forwards drive every path once and come back.
     text = "start on d2\ndrive forward forward forward forward forward forward\n"
     dry = DryRun.prepare(
-        compile_mission(text, paper_map), paper_map, PROFILE, noise=NoiseModel.noiseless()
+        compile_mission(text, paper_map),
+        paper_map,
+        PROFILE,
+        noise=NoiseModel.noiseless(),
+        perfect_turns=True,
     )
-    result = dry.trial(0, keep_samples=True, perfect_turns=True)
+    result = dry.trial(0, keep_samples=True)
     assert result.true_paths == ("d2", "a1", "e2", "b2", "f2", "c2", "d2")
     start = result.samples[1][0, 1:3]
     end = result.samples[-1][-1, 1:3]
     assert np.hypot(*(end - start)) < 0.01
+    assert result.drift_m is not None and result.drift_m < 0.01
 
 
 def test_dry_run_cli_bad_input(tmp_path: Path) -> None:

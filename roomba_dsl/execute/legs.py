@@ -32,8 +32,8 @@ def legs_from_plan(plan: Plan, the_map: Map) -> tuple[Leg, ...]:
         if isinstance(task, GoTask):
             legs.append(Leg(LegKind.GO, steps=steps, goal=task.goal))
         elif isinstance(task, FollowTask):
-            end = the_map.directed_paths[task.paths[-1]].destination
-            legs.append(Leg(LegKind.GO, steps=steps, goal=Goal(end, cost=plan.cost)))
+            last = the_map.directed_paths[task.paths[-1]].destination
+            legs.append(Leg(LegKind.GO, steps=steps, goal=Goal(last, cost=plan.cost)))
         elif isinstance(task, DriveTask):
             end = steps[-1].depart_on if steps else None
             legs.append(Leg(LegKind.DRIVE, actions=task.actions, end_path=end))
