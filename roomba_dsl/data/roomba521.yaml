@@ -26,7 +26,7 @@ localization:
   resample_points: 50             # paper Sec. 4
   scale_min: 0.95                 # bounded scale of the shape alignment
   scale_max: 1.05
-  tau_m: 0.042                    # likelihood temperature, fitted by benchmarks/bench_localize_fit.py
-  gate_m: 3.55                    # likelihood floor (99th percentile of true-match J), same fit
+  tau_m: 0.030                    # likelihood temperature, fitted by benchmarks/bench_localize_fit.py
+  gate_m: 3.50                    # likelihood floor (99th percentile of true-match J), same fit
   kidnap_p: 0.02                  # probability of being somewhere unexpected, mixed into each prediction
   lost_entropy_fraction: 0.7      # lost when belief entropy exceeds this fraction of log(N)
