@@ -271,7 +271,11 @@ class PlanningGraph:
             layer = new_layer
         final: tuple[float, tuple[tuple[str, ...], ...]] | None = None
         for source, (so_far, legs) in layer.items():
-            leg = self._search(source, _sink(goal.crossroad), goal.cost, blocked)
+            leg = (
+                _Route(0.0, (source,))
+                if self._dest[source] == goal.crossroad  # there already, even on an avoided path
+                else self._search(source, _sink(goal.crossroad), goal.cost, blocked)
+            )
             if leg is None:
                 continue
             total = so_far + leg.cost
