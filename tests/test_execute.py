@@ -249,3 +249,15 @@ def test_dry_run_cli_single_trial_log_and_plot(
         )
         == 0
     )
+
+
+def test_follow_knocked_off_its_chain_gets_back_onto_it(paper_map: Map) -> None:
+    text = "start on d2\nfollow d1 c1 f2 b1\n"
+    robot = ForcedTurns(paper_map, "d2", {2: Turn.LEFT})  # at A after d1: a1, not c1
+    result = _run(paper_map, text, robot)
+    assert result.truly_succeeded and result.replans >= 1
+    driven = result.true_paths
+    assert driven[2] == "a1" and driven[-1] == "b1"
+    # After the detour the rest of the chain is driven in order.
+    tail = driven[driven.index("c1") :] if "c1" in driven else driven
+    assert tail[:3] == ("c1", "f2", "b1")

@@ -202,10 +202,10 @@ def _reached(
     out = []
     for index in ended:
         leg = legs[index]
-        if leg.goal is not None:
-            out.append(the_map.directed_paths[true_path].destination == leg.goal.crossroad)
-        elif leg.end_path is not None:
+        if leg.end_path is not None:  # follow, drive: on the last path of the chain
             out.append(true_path == leg.end_path)
+        elif leg.goal is not None:  # go: at the goal crossroad
+            out.append(the_map.directed_paths[true_path].destination == leg.goal.crossroad)
     return out
 
 

@@ -7,7 +7,6 @@ from roomba_dsl.map.model import Map
 from roomba_dsl.mission.model import (
     DriveTask,
     FollowTask,
-    Goal,
     GoTask,
     LocalizeTask,
     Plan,
@@ -32,8 +31,7 @@ def legs_from_plan(plan: Plan, the_map: Map) -> tuple[Leg, ...]:
         if isinstance(task, GoTask):
             legs.append(Leg(LegKind.GO, steps=steps, goal=task.goal))
         elif isinstance(task, FollowTask):
-            last = the_map.directed_paths[task.paths[-1]].destination
-            legs.append(Leg(LegKind.GO, steps=steps, goal=Goal(last, cost=plan.cost)))
+            legs.append(Leg(LegKind.FOLLOW, steps=steps, end_path=task.paths[-1]))
         elif isinstance(task, DriveTask):
             end = steps[-1].depart_on if steps else None
             legs.append(Leg(LegKind.DRIVE, actions=task.actions, end_path=end))

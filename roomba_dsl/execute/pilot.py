@@ -17,8 +17,7 @@ Policy (closed loop), at each crossroad:
 3. If another directed path is the most likely with probability >= ``confidence``, the
    robot is elsewhere: replan from there to the leg's goal (the paper's proposed next
    step: localize, then take the shortest route to the goal).
-4. Otherwise the belief is not confident: localize. The policy is to follow the plan of
-   the most likely path when there is a plan step for it, else to go ``forward``
+4. Otherwise the belief is not confident: localize. The policy is to go ``forward``
    (straight on is the most reliable action, so the next segment's shape is informative
    and the transition model stays sharp). Each such step is a ``localize`` event.
    Measured against "follow the plan of the most likely path" (dry-run, 400 trials on
@@ -50,6 +49,8 @@ class LegKind(Enum):
 
     GO = "go"
     """Reach a goal crossroad (through `via` crossroads), replanning when needed."""
+    FOLLOW = "follow"
+    """Drive exactly these directed paths; knocked off the chain, get back onto it."""
     DRIVE = "drive"
     """Raw actions, taken as given (tests and experiments)."""
     WAIT = "wait"
@@ -64,8 +65,8 @@ class Leg:
 
     ``steps`` is the compiled plan for the leg from where the robot was expected to be
     when the leg begins; the pilot replans toward ``goal`` from the belief when that is
-    wrong. A ``follow`` is a GO leg whose steps are its chain and whose goal is the
-    chain's last crossroad: knocked off the chain, the robot is routed to that end.
+    wrong. A FOLLOW leg's steps are its chain; knocked off it, the robot is routed
+    back to the start of the next chain path still to drive (see :func:`_follow`).
     """
 
     kind: LegKind
@@ -136,6 +137,8 @@ class PilotState:
     drive_index: int = 0
     expect: str | None = None
     """The directed path the last planned action should have put the robot on."""
+    on_chain: bool = True
+    """FOLLOW legs: ``expect`` is a path of the chain (not of a detour back to it)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -206,7 +209,9 @@ def decide(
     while state.leg < len(legs):
         leg = legs[state.leg]
         if not state.leg_started:
-            state = replace(state, queue=leg.steps, via_done=0, drive_index=0, leg_started=True)
+            state = replace(
+                state, queue=leg.steps, via_done=0, drive_index=0, leg_started=True, on_chain=True
+            )
         if leg.kind is LegKind.STOP:
             return state, Decision(
                 None, Outcome.SUCCESS, tuple(waits), tuple(events), (*leg_ends, state.leg)
@@ -225,7 +230,7 @@ def decide(
             leg_ends.append(state.leg)
             state = replace(state, leg=state.leg + 1, leg_started=False)
             continue
-        # A `go` leg.
+        # A `go` or `follow` leg.
         if config.open_loop:
             if state.queue:
                 step, rest = state.queue[0], state.queue[1:]
@@ -236,6 +241,14 @@ def decide(
             leg_ends.append(state.leg)
             state = replace(state, leg=state.leg + 1, leg_started=False)
             continue
+        if leg.kind is LegKind.FOLLOW:
+            follow = _follow(state, leg, belief, the_map, replan, config, events)
+            if follow is None:
+                leg_ends.append(state.leg)
+                state = replace(state, leg=state.leg + 1, leg_started=False)
+                continue
+            state, action = follow
+            return state, Decision(action, None, tuple(waits), tuple(events), tuple(leg_ends))
         assert leg.goal is not None
         goal = leg.goal
         state = _count_via(state, goal, belief, config)
@@ -283,6 +296,69 @@ def decide(
             return state, Decision(step.action, None, tuple(waits), tuple(events), tuple(leg_ends))
         return _localize(state, belief, events, waits, leg_ends, config)
     return state, Decision(None, Outcome.SUCCESS, tuple(waits), tuple(events), tuple(leg_ends))
+
+
+def _follow(
+    state: PilotState,
+    leg: Leg,
+    belief: Belief,
+    the_map: Map,
+    replan: Replanner,
+    config: PilotConfig,
+    events: list[Event],
+) -> tuple[PilotState, Action] | None:
+    """One crossroad of a ``follow`` leg; None when the chain is done.
+
+    On the chain: take its next step. Off it (a mis-turn): the next chain path still to
+    drive is the target (the last one again if the mis-turn came at the end); go to
+    the crossroad it starts at by the best route, then turn onto it.
+    """
+    queue = state.queue
+    if queue and queue[0].arrive_on == belief.path:
+        step = queue[0]
+        return replace(state, queue=queue[1:], expect=step.depart_on, on_chain=True), step.action
+    if not queue and state.on_chain and belief.path == state.expect:
+        return None
+    if belief.p_path < config.confidence:
+        new_state, _ = _localize(state, belief, events, [], [], config)
+        # Keep the chain: localizing does not give it up.
+        return replace(new_state, queue=queue), config.localize_action
+    target = queue[0].depart_on if queue else leg.end_path
+    assert target is not None
+    origin = the_map.directed_paths[target].origin
+    if the_map.directed_paths[belief.path].destination == origin:
+        turn = the_map.turn(belief.path, target)
+        assert turn is not None
+        events.append(
+            Event(
+                "replan",
+                {
+                    "expected": state.expect,
+                    "believed": belief.path,
+                    "p": round(belief.p_path, 4),
+                    "steps": 1,
+                },
+            )
+        )
+        rest = queue[1:] if queue else ()
+        state = replace(state, queue=rest, expect=target, on_chain=True, replans=state.replans + 1)
+        return state, Action.for_turn(turn)
+    detour = replan(belief.path, Goal(origin))
+    if not detour:
+        return _localize(state, belief, events, [], [], config)[0], config.localize_action
+    events.append(
+        Event(
+            "replan",
+            {
+                "expected": state.expect,
+                "believed": belief.path,
+                "p": round(belief.p_path, 4),
+                "steps": len(detour) + 1,
+            },
+        )
+    )
+    state = replace(state, expect=detour[0].depart_on, on_chain=False, replans=state.replans + 1)
+    return state, detour[0].action
 
 
 def _localize(
