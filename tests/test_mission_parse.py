@@ -114,11 +114,13 @@ MISTAKES = [
 ]
 
 
+@pytest.mark.parametrize("before", ["", "start on d2\ngo to C\n\n", "repeat 2 {\n  stop\n}\n"])
 @pytest.mark.parametrize(("text", "message", "hint"), MISTAKES)
 def test_syntax_errors_say_what_was_expected_and_hint(
-    text: str, message: str, hint: str | None
+    text: str, message: str, hint: str | None, before: str
 ) -> None:
-    code, got_message, got_hint, _ = syntax_error(text)
+    # The same mistake gets the same hint wherever it is in the mission.
+    code, got_message, got_hint, _ = syntax_error(before + text)
     assert code in {"S101", "S102", "S103"}
     assert message in got_message
     if hint is None:

@@ -303,7 +303,7 @@ def _syntax_diagnostic(exc: UnexpectedInput, text: str, file: str) -> Diagnostic
     message = f"expected {expected}{after}, found {found}" if expected else f"unexpected {found}"
     end_column = column + max(1, len(str(getattr(exc, "token", "")) or " "))
     span = Span(file, line, column, line, end_column)
-    return Diagnostic(code, message, span, _mistake_hint(exc))
+    return Diagnostic(code, message, span, _mistake_hint(_isolated(exc, text, pos)))
 
 
 def _state_accepts(exc: UnexpectedInput) -> set[str]:
@@ -369,6 +369,50 @@ def _found_words(token: Any) -> str:
     if token.type in ("_NL", "$END"):
         return _TERMINAL_WORDS[token.type]
     return repr(str(token))
+
+
+def _isolated(exc: UnexpectedInput, text: str, pos: int) -> UnexpectedInput:
+    """The same error, from parsing its statement alone.
+
+    match_examples compares parser states including the depth of the parse stack,
+    which grows with every statement before the error; the examples are single
+    statements, so the error is reproduced from the start of its line (or, at the end
+    of the file, from the line that opened the unclosed block).
+    """
+    start = text.rfind("\n", 0, pos) + 1
+    at_end = isinstance(exc, UnexpectedToken) and exc.token.type == "$END"
+    if at_end:
+        start = _unclosed_block_line(text, pos) or start
+    end = len(text) if at_end else text.find("\n", pos)
+    snippet = text[start : len(text) if end < 0 else end]
+    try:
+        _parser().parse(snippet)
+    except UnexpectedInput as again:
+        if _error_pos(again, snippet) == pos - start or at_end:
+            return again
+    except LarkError:
+        pass
+    return exc
+
+
+def _unclosed_block_line(text: str, pos: int) -> int | None:
+    """Where the line of the outermost `{` still open at ``pos`` starts."""
+    depth = 0
+    opened: int | None = None
+    line_start = 0
+    for match in re.finditer(r'\n|#[^\n]*|"[^"\n]*"|[{}]', text[:pos]):
+        tok = match.group()
+        if tok == "\n":
+            line_start = match.end()
+        elif tok == "{":
+            if depth == 0:
+                opened = line_start
+            depth += 1
+        elif tok == "}":
+            depth = max(0, depth - 1)
+            if depth == 0:
+                opened = None
+    return opened
 
 
 def _mistake_hint(exc: UnexpectedInput) -> str | None:

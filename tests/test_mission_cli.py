@@ -1,0 +1,157 @@
+"""`roomba-dsl compile`: human, JSON and action-code output; errors; exit codes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from roomba_dsl.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+TOUR = str(ROOT / "examples" / "missions" / "paper-tour.mission")
+PAPER = str(ROOT / "maps" / "paper.yaml")
+
+
+def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(["compile", *argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def write(tmp_path: Path, text: str, name: str = "m.mission") -> str:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+def test_human_output_has_a_line_per_step_and_totals(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run(capsys, TOUR)
+    assert code == 0 and err == ""
+    lines = [line.strip() for line in out.splitlines()]
+    assert "A  arrive d2  forward (1)  depart a1  p=0.75" in lines
+    assert lines[-1].startswith("6 steps, 22.20 m, p_success=0.178")
+
+
+def test_actions_prints_the_paper_code_row(capsys: pytest.CaptureFixture[str]) -> None:
+    assert run(capsys, TOUR, "--actions") == (0, "1 1 1 1 1 1\n", "")
+
+
+def test_json_output(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, TOUR, "--json")
+    doc = json.loads(out)
+    assert code == 0
+    assert doc["steps"][0] == {
+        "crossroad": "A",
+        "arrive_on": "d2",
+        "action": "forward",
+        "code": 1,
+        "depart_on": "a1",
+        "p": 0.75,
+        "task": 0,
+    }
+    assert doc["length_m"] == pytest.approx(22.2)
+    assert doc["p_success"] == pytest.approx(0.75**6)
+    assert doc["actions"] == [1] * 6
+
+
+def test_wait_and_stop_show_between_steps(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    mission = write(tmp_path, "start on d2\nwait 5 s\ndrive forward\nstop\n")
+    code, out, _ = run(capsys, mission, "--map", PAPER)
+    assert code == 0
+    body = [line.strip() for line in out.splitlines()[2:-1]]
+    assert body == ["wait 5 s", "A  arrive d2  forward (1)  depart a1  p=0.75", "stop"]
+
+
+def test_syntax_error_is_rendered_with_caret_and_hint(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    mission = write(tmp_path, "start on d2\ngo A to C\n")
+    code, out, err = run(capsys, mission, "--map", PAPER)
+    assert code == 1 and out == ""
+    assert f"{mission}:2:6: error[S101]: expected '->' after 'A', found 'to'" in err
+    assert "   2 | go A to C" in err
+    assert "hint: put '->'" in err
+    assert "Traceback" not in err
+
+
+def test_semantic_errors_all_reported(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    mission = write(tmp_path, "start on d2\ngo to Q\ndrive sideways\n")
+    code, _, err = run(capsys, mission, "--map", PAPER)
+    assert code == 1
+    assert "m.mission:2:7: error[E201]" in err and "m.mission:3:7: error[E205]" in err
+
+
+def test_errors_as_json(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    mission = write(tmp_path, "start on d2\ngo to Q\n")
+    code, out, _ = run(capsys, mission, "--map", PAPER, "--json")
+    assert code == 1
+    (diag,) = json.loads(out)
+    assert (diag["code"], diag["line"], diag["column"]) == ("E201", 2, 7)
+
+
+def test_map_statement_is_relative_to_the_mission(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "maps" / "p.yaml").write_text(Path(PAPER).read_text("utf-8"), "utf-8")
+    (tmp_path / "sub").mkdir()
+    mission = write(tmp_path / "sub", 'map "../maps/p.yaml"\nstart on d2\ndrive forward\n')
+    assert run(capsys, mission, "--actions") == (0, "1\n", "")
+
+
+def test_command_line_map_wins_and_the_clash_is_reported(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    mission = write(tmp_path, 'map "nowhere.yaml"\nstart on d2\ndrive forward\n')
+    code, out, err = run(capsys, mission, "--map", PAPER, "--actions")
+    assert (code, out) == (0, "1\n")
+    assert "warning[W401]: --map" in err and "nowhere.yaml" in err
+
+
+def test_no_map_is_a_usage_error(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code, _, err = run(capsys, write(tmp_path, "stop\n"))
+    assert code == 2
+    assert "no map" in err and "--map" in err
+
+
+@pytest.mark.parametrize("target", ["missing.mission", "."])
+def test_unreadable_mission_is_a_usage_error(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, target: str
+) -> None:
+    code, _, err = run(capsys, str(tmp_path / target), "--map", PAPER)
+    assert code == 2 and err.startswith("error: ")
+
+
+def test_bad_map_is_reported_as_the_maps_error(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("version: 1\nname: x\ncrossroads: {}\n", "utf-8")
+    code, _, err = run(capsys, write(tmp_path, "stop\n"), "--map", str(bad))
+    assert code == 1 and "bad.yaml" in err
+
+
+def test_not_utf8_is_an_input_error(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    path = tmp_path / "m.mission"
+    path.write_bytes(b"start on d2\ndrive \xff\n")
+    code, _, err = run(capsys, str(path), "--map", PAPER)
+    assert code == 1 and "error[S104]" in err
+
+
+def test_localize_first_plan_lists_what_follows(capsys: pytest.CaptureFixture[str]) -> None:
+    mission = str(ROOT / "examples" / "missions" / "localize-then-go.mission")
+    code, out, _ = run(capsys, mission)
+    assert code == 0
+    assert "localizes first" in out and "go to C (optimize reliability)" in out
+    code, out, err = run(capsys, mission, "--actions")
+    assert (code, out) == (0, "\n") and "after localizing" in err
+
+
+def test_warnings_go_to_stderr(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    code, out, err = run(capsys, write(tmp_path, "go A -> C\n"), "--map", PAPER, "--actions")
+    assert code == 0 and out.strip()
+    assert "warning[W402]" in err and "start on" in err
