@@ -11,14 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from typing import Any
 
+from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
-from roomba_dsl.errors import Diagnostic, DiagnosticsError, Severity, UsageError
-from roomba_dsl.map.load import load_map
-from roomba_dsl.mission.compile import compile_parsed, mission_map_path
+from roomba_dsl.errors import DiagnosticsError
 from roomba_dsl.mission.model import (
     DriveTask,
     Event,
@@ -30,9 +28,6 @@ from roomba_dsl.mission.model import (
     Task,
     WaitTask,
 )
-from roomba_dsl.mission.parse import decode_mission, parse_mission
-
-MAX_MISSION_BYTES = 32_000_000
 
 
 def register(top: Any, groups: dict[str, Any]) -> None:
@@ -59,53 +54,19 @@ def register(top: Any, groups: dict[str, Any]) -> None:
     p.set_defaults(handler=_compile)
 
 
-def _read_mission(file: str) -> str:
-    try:
-        with open(file, "rb") as handle:
-            data = handle.read(MAX_MISSION_BYTES + 1)
-    except FileNotFoundError as exc:
-        raise UsageError(f"{file}: no such mission file") from exc
-    except IsADirectoryError as exc:
-        raise UsageError(f"{file}: is a folder, not a mission file") from exc
-    except OSError as exc:
-        raise UsageError(f"{file}: cannot read: {exc.strerror or exc}") from exc
-    if len(data) > MAX_MISSION_BYTES:
-        raise UsageError(f"{file}: larger than {MAX_MISSION_BYTES // 1_000_000} MB")
-    return decode_mission(data, file)
-
-
 def _compile(args: argparse.Namespace) -> int:
-    warnings: list[Diagnostic] = []
     try:
-        mission = parse_mission(_read_mission(args.mission), args.mission)
-        from_mission = mission_map_path(mission)
-        map_file = args.map or from_mission
-        if map_file is None:
-            raise UsageError(
-                f"{args.mission}: no map",
-                hint='add `map "path/to/map.yaml"` to the mission or pass --map',
-            )
-        stmt = mission.map_statement
-        if args.map and from_mission and stmt and not _same_file(args.map, from_mission):
-            warnings.append(
-                Diagnostic(
-                    "W401",
-                    f"--map {args.map} wins over the mission's map {stmt.path!r}",
-                    stmt.span,
-                    severity=Severity.WARNING,
-                )
-            )
-        plan = compile_parsed(mission, load_map(map_file))
+        compiled = compile_mission_file(args.mission, args.map)
     except DiagnosticsError as exc:
         if not args.json:
             raise
         print(diagnostics_json(exc.diagnostics))
         return exc.exit_code
-    warnings.extend(plan.warnings)
+    plan, warnings = compiled.plan, compiled.warnings
     if args.json:
         doc = plan.to_json()
         doc["mission"] = args.mission
-        doc["map_file"] = map_file
+        doc["map_file"] = compiled.map_file
         doc["warnings"] = [w.to_json() for w in warnings]
         print(json.dumps(doc, indent=2))
         return 0
@@ -115,15 +76,8 @@ def _compile(args: argparse.Namespace) -> int:
             print("the route is planned after localizing: no actions yet", file=sys.stderr)
         print(" ".join(str(a.code) for a in plan.actions))
         return 0
-    _print_plan(plan, args.mission, map_file)
+    _print_plan(plan, args.mission, compiled.map_file)
     return 0
-
-
-def _same_file(a: str, b: str) -> bool:
-    try:
-        return os.path.samefile(a, b)
-    except OSError:
-        return os.path.normpath(a) == os.path.normpath(b)
 
 
 def _print_plan(plan: Plan, mission: str, map_file: str) -> None:
