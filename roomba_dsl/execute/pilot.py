@@ -139,6 +139,8 @@ class PilotState:
     """The directed path the last planned action should have put the robot on."""
     on_chain: bool = True
     """FOLLOW legs: ``expect`` is a path of the chain (not of a detour back to it)."""
+    missed: str | None = None
+    """FOLLOW legs, on a detour: the chain path the robot must get onto next."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -319,12 +321,18 @@ def _follow(
         return replace(state, queue=queue[1:], expect=step.depart_on, on_chain=True), step.action
     if not queue and state.on_chain and belief.path == state.expect:
         return None
+    # Off the chain. The chain path to get onto: the one just missed (the last chain
+    # path again when the chain was driven but the belief says the robot is elsewhere).
+    if state.on_chain and state.expect is not None:
+        target = state.expect
+    else:
+        target = state.missed or leg.end_path
+    assert target is not None
+    state = replace(state, missed=target, on_chain=False)
     if belief.p_path < config.confidence:
         new_state, _ = _localize(state, belief, events, [], [], config)
-        # Keep the chain: localizing does not give it up.
+        # Keep the chain and the path to rejoin it: localizing does not give them up.
         return replace(new_state, queue=queue), config.localize_action
-    target = queue[0].depart_on if queue else leg.end_path
-    assert target is not None
     origin = the_map.directed_paths[target].origin
     if the_map.directed_paths[belief.path].destination == origin:
         turn = the_map.turn(belief.path, target)
@@ -340,8 +348,8 @@ def _follow(
                 },
             )
         )
-        rest = queue[1:] if queue else ()
-        state = replace(state, queue=rest, expect=target, on_chain=True, replans=state.replans + 1)
+        # The queue still starts with the step after ``target``: re-driving it rejoins it.
+        state = replace(state, expect=target, on_chain=True, missed=None, replans=state.replans + 1)
         return state, Action.for_turn(turn)
     detour = replan(belief.path, Goal(origin))
     if not detour:
