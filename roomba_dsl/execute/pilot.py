@@ -324,7 +324,7 @@ def _follow(
     # Off the chain. The chain path to get onto: the one just missed (the last chain
     # path again when the chain was driven but the belief says the robot is elsewhere).
     if state.on_chain and state.expect is not None:
-        target = state.expect
+        target: str | None = state.expect
     else:
         target = state.missed or leg.end_path
     assert target is not None
