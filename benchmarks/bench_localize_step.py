@@ -23,7 +23,7 @@ import numpy as np
 
 from roomba_dsl.localize.bayes import Localizer
 from roomba_dsl.localize.profile import load_profile
-from roomba_dsl.localize.shape import ReferenceBank, _canonical, resample
+from roomba_dsl.localize.shape import ReferenceBank, canonical_shape, resample
 from roomba_dsl.localize.synthetic import drive_route
 from roomba_dsl.map.generate import generate_grid
 from roomba_dsl.map.load import load_map, map_from_document
@@ -54,7 +54,7 @@ def unshared(loc: Localizer, map_: Map) -> Localizer:
     """The same filter with one bank entry per directed path (no shape sharing)."""
     names = loc.names
     canon = np.stack(
-        [_canonical(resample(map_.directed_paths[n].geometry, loc.bank.points)) for n in names]
+        [canonical_shape(resample(map_.directed_paths[n].geometry, loc.bank.points)) for n in names]
     )
     # A tiny per-path perturbation keeps identical shapes apart, as recorded paths are.
     canon += np.random.default_rng(1).normal(0.0, 1e-5, canon.shape)

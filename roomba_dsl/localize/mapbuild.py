@@ -35,7 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 from roomba_dsl.errors import Diagnostic, MapError, RoombaDslError, Span, UsageError
-from roomba_dsl.fileio import write_text_atomic
+from roomba_dsl.fileio import read_input_bytes, write_text_atomic
 from roomba_dsl.localize.shape import resample
 from roomba_dsl.map.load import load_map_bytes, map_from_document
 from roomba_dsl.map.model import Map
@@ -142,7 +142,7 @@ def build_map_document(
             no directed path, or place a path's end too far from its crossroad (every
             problem at once, code M212, each naming its file and line).
     """
-    data = _read_bytes(source_file)
+    data = read_input_bytes(source_file, "map file", limit=MAX_BYTES + 1)
     map_ = load_map_bytes(source_file, data)
     located, diagnostics = load_yaml(source_file, data)
     if located is None:  # pragma: no cover - load_map_bytes has already raised
@@ -208,16 +208,6 @@ def write_built_map(result: BuildResult, out_file: str, recordings_dir: str) -> 
         write_text_atomic(out_file, dump_yaml(result.document, header))
     except OSError as exc:
         raise UsageError(f"{out_file}: cannot write: {exc.strerror or exc}") from exc
-
-
-def _read_bytes(file: str) -> bytes:
-    try:
-        with open(file, "rb") as handle:
-            return handle.read(MAX_BYTES + 1)
-    except FileNotFoundError as exc:
-        raise UsageError(f"{file}: no such map file") from exc
-    except OSError as exc:
-        raise UsageError(f"{file}: cannot read: {exc.strerror or exc}") from exc
 
 
 def _unknown_files(map_: Map, folder: str) -> list[Diagnostic]:

@@ -20,6 +20,7 @@ from importlib import resources
 from typing import Any
 
 from roomba_dsl.errors import Diagnostic, DiagnosticsError, Span, UsageError
+from roomba_dsl.fileio import read_input_bytes
 from roomba_dsl.map.yamlio import Located, load_yaml
 
 DEFAULT_PROFILE = "roomba521.yaml"
@@ -107,13 +108,7 @@ def load_profile(path: str | None = None) -> RobotProfile:
     values = _section_values(base)
     name = str(base.value.get("name", "roomba521"))
     if path is not None:
-        try:
-            with open(path, "rb") as handle:
-                data = handle.read(MAX_PROFILE_BYTES + 1)
-        except FileNotFoundError as exc:
-            raise UsageError(f"{path}: no such robot profile") from exc
-        except OSError as exc:
-            raise UsageError(f"{path}: cannot read robot profile: {exc.strerror or exc}") from exc
+        data = read_input_bytes(path, "robot profile", limit=MAX_PROFILE_BYTES + 1)
         if len(data) > MAX_PROFILE_BYTES:
             raise UsageError(f"{path}: {len(data)} bytes is too large for a robot profile")
         user = _read_located(path, data)

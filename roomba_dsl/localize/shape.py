@@ -88,7 +88,7 @@ def path_length(xy: npt.ArrayLike) -> float:
     return float(np.hypot(np.diff(points[:, 0]), np.diff(points[:, 1])).sum())
 
 
-def _canonical(shape: FloatArray) -> FloatArray:
+def canonical_shape(shape: FloatArray) -> FloatArray:
     """Centred and rotated so the first point lies on the -x axis (any fixed rule works:
     the alignment optimises over rotations, so J does not depend on the choice)."""
     centred: FloatArray = shape - shape.mean(axis=0)
@@ -128,7 +128,7 @@ class ReferenceBank:
         """Resample every directed path's reference geometry to ``points`` points."""
         names = tuple(map_.directed_paths)
         canon = np.stack(
-            [_canonical(resample(map_.directed_paths[name].geometry, points)) for name in names]
+            [canonical_shape(resample(map_.directed_paths[n].geometry, points)) for n in names]
         )
         return cls.from_shapes(
             names, canon, np.array([map_.directed_paths[n].length_m for n in names])
@@ -139,14 +139,14 @@ class ReferenceBank:
         cls, geometry: npt.ArrayLike, points: int, name: str = "path"
     ) -> ReferenceBank:
         """A bank of one reference polyline (tests, one-off comparisons)."""
-        canon = _canonical(resample(geometry, points))[None]
+        canon = canonical_shape(resample(geometry, points))[None]
         return cls.from_shapes((name,), canon, np.array([path_length(geometry)]))
 
     @classmethod
     def from_shapes(
         cls, names: tuple[str, ...], canon: FloatArray, lengths_m: FloatArray
     ) -> ReferenceBank:
-        """A bank from canonical shapes ``(M, n, 2)`` (see :func:`_canonical`), deduplicated."""
+        """A bank from canonical shapes ``(M, n, 2)`` (:func:`canonical_shape`), deduplicated."""
         key = np.round(canon.reshape(len(names), -1), DEDUPE_DECIMALS)
         _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
         shapes = np.ascontiguousarray(canon[first])

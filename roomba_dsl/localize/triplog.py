@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from roomba_dsl.errors import TripLogError, UsageError
-from roomba_dsl.fileio import write_text_atomic
+from roomba_dsl.fileio import read_input_bytes, write_text_atomic
 from roomba_dsl.map.model import Action
 
 FloatArray = npt.NDArray[np.float64]
@@ -128,13 +128,7 @@ def read_trip_log(file: str) -> tuple[Segment, ...]:
         UsageError: the file cannot be read.
         TripLogError: it is malformed.
     """
-    try:
-        with open(file, "rb") as handle:
-            data = handle.read(MAX_BYTES + 1)
-    except FileNotFoundError as exc:
-        raise UsageError(f"{file}: no such trip log") from exc
-    except OSError as exc:
-        raise UsageError(f"{file}: cannot read trip log: {exc.strerror or exc}") from exc
+    data = read_input_bytes(file, "trip log", limit=MAX_BYTES + 1)
     if len(data) > MAX_BYTES:
         raise UsageError(f"{file}: larger than {MAX_BYTES // (1024 * 1024)} MiB")
     try:
