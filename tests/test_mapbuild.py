@@ -46,7 +46,7 @@ def recordings(tmp_path_factory: pytest.TempPathFactory, paper_map: Map) -> Path
 def test_built_map_has_the_recorded_shapes(
     paper_map: Map, recordings: Path, tmp_path: Path
 ) -> None:
-    result = build_map_document(PAPER, str(recordings))
+    result = build_map_document(PAPER, str(recordings), close_ends=False)
     out = tmp_path / "built.yaml"
     write_built_map(result, str(out), str(recordings))
     built = load_map(str(out))
@@ -92,11 +92,11 @@ def test_drifted_recordings_need_closing(recordings: Path, tmp_path: Path) -> No
     samples[:, 1:3] *= 1.15  # 0.7 m too long: the end misses crossroad C
     write_recording(str(folder / "c1.csv"), samples)
     with pytest.raises(MapError) as caught:
-        build_map_document(PAPER, str(folder))
+        build_map_document(PAPER, str(folder), close_ends=False)
     assert any(
-        d.code == "M206" and d.hint and "--close-ends" in d.hint for d in caught.value.diagnostics
+        d.code == "M206" and d.hint and "--raw-ends" in d.hint for d in caught.value.diagnostics
     )
-    result = build_map_document(PAPER, str(folder), close_ends=True)
+    result = build_map_document(PAPER, str(folder))
     report = {r.directed_path: r for r in result.paths}["c1"]
     assert report.end_error_m > 0.5
     end = result.document["paths"]["c"]["geometry"]["directed"]["c1"][-1]

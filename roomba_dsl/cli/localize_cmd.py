@@ -56,9 +56,10 @@ def register(top: Any, groups: dict[str, Any]) -> None:
     )
     p.add_argument("--out", required=True, metavar="NEW.yaml", help="the map file to write")
     p.add_argument(
-        "--close-ends",
+        "--raw-ends",
         action="store_true",
-        help="bend each recording so it ends on its arrival crossroad (spreads the drift)",
+        help="keep each recording's end where odometry put it; by default it is bent onto "
+        "its arrival crossroad (the drift spread along the path), since the map allows 0.3 m",
     )
     p.add_argument(
         "--tolerance",
@@ -153,7 +154,7 @@ def _build(args: argparse.Namespace) -> int:
     if not args.tolerance > 0:
         raise UsageError("--tolerance must be a positive number of metres")
     result = build_map_document(
-        args.map, args.recordings, close_ends=args.close_ends, tolerance_m=args.tolerance
+        args.map, args.recordings, close_ends=not args.raw_ends, tolerance_m=args.tolerance
     )
     if os.path.abspath(args.out) == os.path.abspath(args.map):
         raise UsageError(
@@ -190,6 +191,6 @@ def _build(args: argparse.Namespace) -> int:
         )
     print(
         f"wrote {args.out} ({len(result.paths)} directed paths recorded"
-        f"{', ends closed' if args.close_ends else ''})"
+        f"{'' if args.raw_ends else ', ends closed onto their crossroads'})"
     )
     return 0

@@ -13,8 +13,10 @@ the orientation, not its first few centimetres: the robot leaves a crossroad a f
 degrees off the line and steers back, so a heading taken over the first 0.2 m (the
 loader's rule for ``recordings:`` geometry) can be 3 degrees off, 0.2 m at the end of a
 4 m path. The result is optionally bent
-so that its end lands on the arrival crossroad (``close_ends``: the misclosure is
-spread along the path in proportion to arc length), and simplified to the points that
+so that its end lands on the arrival crossroad (``close_ends``, the default: the
+misclosure is spread along the path in proportion to arc length; the map format allows
+a directed path's end 0.3 m from its crossroad, and a segment's drift is often more),
+and simplified to the points that
 matter (Douglas-Peucker, 1 cm tolerance by default: a taped square keeps its corners,
 a 15 ms recording of 1,500 rows becomes a few dozen points).
 
@@ -131,7 +133,7 @@ def build_map_document(
     source_file: str,
     recordings_dir: str,
     *,
-    close_ends: bool = False,
+    close_ends: bool = True,
     tolerance_m: float = SIMPLIFY_TOLERANCE_M,
 ) -> BuildResult:
     """The map in ``source_file`` with the geometry recorded in ``recordings_dir``.
@@ -269,7 +271,8 @@ def _check(document: Mapping[str, Any], file: str, close_ends: bool) -> None:
         hint = (
             None
             if close_ends
-            else "the odometry drifted; --close-ends bends each recording onto its end crossroad"
+            else "the odometry drifted; without --raw-ends each recording is bent onto its "
+            "end crossroad"
         )
         raise MapError(
             [
