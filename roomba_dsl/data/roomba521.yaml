@@ -21,6 +21,13 @@ controller:
   max_speed_mm_s: 500.0           # OI limit for Drive Direct
   crossroad_holdoff_s: 1.0        # crossroad detection disabled this long after an action
   crossroad_holdoff_m: 0.15       # ... and until this far from the crossroad just left
+  crossroad_approach_m: 0.115     # drive on this far after a side sensor sees a crossing line: over the crossroad
+  turn_gate_deg: 45.0             # a left/right turn ignores lines this far (the straight-on arm); back: 180 - this
+  corner_gate_deg: 20.0           # the same for a corner of the tape (no straight-on arm to skip)
+  turn_limit_deg: 400.0           # a turn that has found no line after this much rotation: line lost
+  line_lost_m: 0.6                # no front sensor saw the line this far: start the bounded search
+  search_deg: 35.0                # the search spins up to this far to each side, then gives up
+  obstacle_clear_s: 0.5           # an obstacle counts as gone after this long unseen
 
 localization:
   resample_points: 50             # paper Sec. 4

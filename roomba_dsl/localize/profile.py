@@ -63,6 +63,13 @@ class ControllerParams:
     max_speed_mm_s: float = field(metadata=_positive(max=500.0))
     crossroad_holdoff_s: float = field(metadata={"min": 0.0})
     crossroad_holdoff_m: float = field(metadata={"min": 0.0})
+    crossroad_approach_m: float = field(metadata={"min": 0.0, "max": 1.0})
+    turn_gate_deg: float = field(metadata={"min": 0.0, "max": 180.0})
+    corner_gate_deg: float = field(metadata={"min": 0.0, "max": 180.0})
+    turn_limit_deg: float = field(metadata=_positive(max=1080.0))
+    line_lost_m: float = field(metadata=_positive())
+    search_deg: float = field(metadata=_positive(max=180.0))
+    obstacle_clear_s: float = field(metadata={"min": 0.0})
 
 
 @dataclass(frozen=True, slots=True)
