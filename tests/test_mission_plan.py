@@ -21,8 +21,9 @@ from roomba_dsl.errors import PlanError
 from roomba_dsl.map.generate import generate_grid
 from roomba_dsl.map.load import load_map, map_from_document
 from roomba_dsl.map.model import Action, Map
-from roomba_dsl.mission.compile import compile_mission
+from roomba_dsl.mission.compile import compile_mission, mission_map_path
 from roomba_dsl.mission.model import AvoidSet, Cost, EventKind, Goal, Plan, Step
+from roomba_dsl.mission.parse import parse_mission
 from roomba_dsl.mission.plan import continue_plan, plan_route, planning_graph, route_cost
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -208,9 +209,6 @@ def test_route_is_shortest_on_the_paper_map(
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
 def test_example_plans_chain_and_match_the_map(path: Path) -> None:
     text = path.read_text("utf-8")
-    from roomba_dsl.mission.compile import mission_map_path
-    from roomba_dsl.mission.parse import parse_mission
-
     map_file = mission_map_path(parse_mission(text, str(path)))
     assert map_file is not None
     m = load_map(map_file)

@@ -110,8 +110,8 @@ def _checked(turn: Turn | None) -> Turn:
 
 
 def _sink(crossroad: str) -> _Sink:
-    # The node "arrived at crossroad X": every directed path ending at X leads to it
-    # at no cost, so one search reaches the best of X's arrival paths.
+    # The target node "arrived at crossroad X", fed at no cost by X's arrival paths
+    # for the one search that needs it, so that search finds the best of them.
     return ("at", crossroad)
 
 
