@@ -399,8 +399,10 @@ class _Checker:
                     "record it again with `roomba-dsl record`",
                 )
                 continue
-            dep = path.start if direction == 1 else path.end
-            out[direction] = place_recording(samples[:, 1:3], crossroads[dep.crossroad], dep.branch)
+            dep, arr = (path.start, path.end) if direction == 1 else (path.end, path.start)
+            out[direction] = place_recording(
+                samples[:, 1:3], crossroads[dep.crossroad], dep.branch, crossroads[arr.crossroad]
+            )
         return out
 
     def _check_line(
@@ -535,8 +537,8 @@ def _dedupe(line: Iterable[Point]) -> tuple[Point, ...]:
     return tuple(out)
 
 
-def _heading(line: tuple[Point, ...], *, from_end: bool) -> float:
-    """Heading (radians) over the first (or last) HEADING_PROBE_M of a polyline."""
+def _heading(line: tuple[Point, ...], *, from_end: bool, probe_m: float = HEADING_PROBE_M) -> float:
+    """Heading (radians) over the first (or last) ``probe_m`` of a polyline."""
     points = line[::-1] if from_end else line
     anchor = points[0]
     target = points[1]
@@ -544,7 +546,7 @@ def _heading(line: tuple[Point, ...], *, from_end: bool) -> float:
     for a, b in itertools.pairwise(points):
         travelled += math.dist(a, b)
         target = b
-        if travelled >= HEADING_PROBE_M:
+        if travelled >= probe_m:
             break
     dx, dy = target[0] - anchor[0], target[1] - anchor[1]
     heading = math.atan2(dy, dx)
@@ -578,16 +580,28 @@ def _derive(crossroads: Mapping[str, Crossroad], path: Path) -> tuple[Point, ...
     return ((x0, y0), (x0 + s * ux, y0 + s * uy), (x1, y1))
 
 
-def place_recording(xy: np.ndarray, crossroad: Crossroad, branch: Branch) -> tuple[Point, ...]:
-    """Move a recorded polyline rigidly to start at ``crossroad`` heading out of ``branch``.
+def place_recording(
+    xy: np.ndarray, crossroad: Crossroad, branch: Branch, arrival: Crossroad | None = None
+) -> tuple[Point, ...]:
+    """Move a recorded polyline rigidly to start at ``crossroad``.
 
-    Recordings are in the odometry frame of the drive that made them; the heading
-    is taken over the first HEADING_PROBE_M so a wobble at the start does not tilt it.
+    Recordings are in the odometry frame of the drive that made them. The rotation puts
+    the recording's chord (start to end) on the chord between the two crossroads when
+    they are apart; the first 0.2 m wobble as the line follower re-acquires the tape,
+    so a heading taken there would tilt the far end by decimetres. For a loop (or
+    crossroads closer than 0.5 m) the chord says nothing, and the heading over the
+    first 0.5 m is put on the branch's.
     """
     points = xy - xy[0]
-    line = tuple((float(x), float(y)) for x, y in points)
-    heading = _heading(_dedupe(line), from_end=False) if len(_dedupe(line)) > 1 else 0.0
-    angle = branch.heading_rad - heading
+    line = _dedupe(tuple((float(x), float(y)) for x, y in points))
+    if len(line) < 2:
+        angle = 0.0
+    elif arrival is not None and math.dist(crossroad.position, arrival.position) > 0.5:
+        want = math.atan2(arrival.y_m - crossroad.y_m, arrival.x_m - crossroad.x_m)
+        got = math.atan2(line[-1][1], line[-1][0])
+        angle = want - got
+    else:
+        angle = branch.heading_rad - _heading(line, from_end=False, probe_m=0.5)
     c, s = math.cos(angle), math.sin(angle)
     rotated = points @ np.array([[c, s], [-s, c]])
     placed = rotated + np.array(crossroad.position)
