@@ -151,3 +151,30 @@ def test_random_yaml_documents_only_raise_our_errors(document: dict[str, object]
         load_map_bytes("random.yaml", text.encode())
     except RoombaDslError:
         return
+
+
+def test_recordings_are_placed_on_their_crossroads(tmp_path: Path) -> None:
+    import math
+
+    # A 3 m straight drive recorded in the odometry frame of the drive (rotated, moved),
+    # with the wobble of the line follower re-acquiring the tape at the start.
+    rows = ["t,x,y,phi"]
+    theta = 0.7
+    for i in range(61):
+        s = 0.05 * i
+        wobble = 0.02 * math.sin(s * 30) * math.exp(-s / 0.15)
+        x, y = s, wobble
+        rows.append(
+            f"{0.1 * i},{5 + x * math.cos(theta) - y * math.sin(theta)},"
+            f"{-2 + x * math.sin(theta) + y * math.cos(theta)},{theta}"
+        )
+    (tmp_path / "a1.csv").write_text("\n".join(rows) + "\n")
+    (tmp_path / "map.yaml").write_text(
+        "version: 1\ncrossroads:\n  A: {x: 0, y: 0}\n  B: {x: 3, y: 0}\n"
+        "paths:\n  a: {from: A.E, to: B.W, geometry: {recordings: {a1: a1.csv}}}\n"
+    )
+    the_map = load_map(str(tmp_path / "map.yaml"))
+    a1, a2 = the_map.directed_path("a1"), the_map.directed_path("a2")
+    assert a1.geometry[0] == pytest.approx((0.0, 0.0))
+    assert a1.geometry[-1] == pytest.approx((3.0, 0.0), abs=0.01)
+    assert a2.geometry == a1.geometry[::-1]  # one recording gives both directions
