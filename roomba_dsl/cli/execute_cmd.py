@@ -224,7 +224,7 @@ def _print_summary(args: argparse.Namespace, s: Summary, complete: bool) -> None
         print(f"  localization accuracy {s.localization_accuracy:.2%} of crossroads")
     if s.drift_mean_m is not None and s.drift_p90_m is not None:
         drift = f"mean {s.drift_mean_m:.2f} m, 90th percentile {s.drift_p90_m:.2f} m"
-        print(f"  odometry drift at end {drift} (paper: 0.6 m over its tour)")
+        print(f"  odometry drift at end {drift}")
     outcomes = ", ".join(f"{k} {v}" for k, v in s.outcomes.items())
     print(f"  outcomes              {outcomes}")
     if args.plot:
