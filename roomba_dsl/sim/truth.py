@@ -1,0 +1,64 @@
+"""Ground truth for a virtual Roomba: which directed path it really arrived on.
+
+Stage: scoring only. Input: the map and a callable giving the robot's true pose (the
+virtual Roomba's :attr:`~roomba_dsl.sim.virtual_roomba.VirtualRoomba.state`); output,
+at each crossroad, the directed path really driven and the turn really taken before
+it. The executor logs and scores these; nothing decides on them.
+
+A robot standing over a crossroad arrived through the branch behind it: the path that
+*departs* through the branch opposite its heading is the reverse of the one it came in
+on (every branch end holds one path). That names the path without following the whole
+drive, for loops too.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from roomba_dsl.map.model import Branch, Map, Turn
+from roomba_dsl.sim.floor import Pose
+
+NEAR_CROSSROAD_M = 0.3
+"""A robot farther than this from every crossroad is not at one (the truth is None)."""
+
+
+def arrived_on(world: Map, pose: Pose) -> str | None:
+    """The directed path a robot standing at ``pose`` over a crossroad came in on.
+
+    None when it is not near a crossroad, or no path arrives through the branch
+    behind it.
+    """
+    best = min(
+        world.crossroads.values(),
+        key=lambda c: math.hypot(c.x_m - pose.x_m, c.y_m - pose.y_m),
+        default=None,
+    )
+    if best is None or math.hypot(best.x_m - pose.x_m, best.y_m - pose.y_m) > NEAR_CROSSROAD_M:
+        return None
+    behind = pose.heading_rad + math.pi
+    branch = min(Branch, key=lambda b: abs(math.remainder(behind - b.heading_rad, math.tau)))
+    departing = world.departing_by_branch(best.name, branch)
+    return None if departing is None else world.reverse_of(departing.name)
+
+
+class FloorTruth:
+    """The truth callable an :class:`~roomba_dsl.robot.oirobot.OIRobot` takes.
+
+    Args:
+        world: the map the virtual floor was made from.
+        pose: returns the robot's true pose now.
+    """
+
+    def __init__(self, world: Map, pose: Callable[[], Pose]) -> None:
+        self._world = world
+        self._pose = pose
+        self._last: str | None = None
+
+    def __call__(self) -> tuple[str | None, Turn | None]:
+        path = arrived_on(self._world, self._pose())
+        turn = None
+        if path is not None and self._last is not None:
+            turn = self._world.turn(self._last, path)
+        self._last = path
+        return path, turn
