@@ -11,12 +11,13 @@ from typing import Any
 
 from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.cli.render import print_diagnostics
-from roomba_dsl.errors import UsageError
+from roomba_dsl.errors import Diagnostic, MissionError, Span, UsageError
 from roomba_dsl.execute.dryrun import DryRun
 from roomba_dsl.execute.executor import CrossroadReport, RunResult
 from roomba_dsl.execute.stats import Summary
 from roomba_dsl.execute.triplog import TripLogWriter
 from roomba_dsl.localize.profile import load_profile
+from roomba_dsl.mission.model import DRIVING_TASKS
 from roomba_dsl.sim.noise import NoiseModel
 
 
@@ -62,6 +63,17 @@ def _dry_run(args: argparse.Namespace) -> int:
     if args.log and args.trials > 1:
         raise UsageError("--log writes one trial's trip log", hint="drop --trials or --log")
     compiled = compile_mission_file(args.mission, args.map)
+    if not any(isinstance(task, DRIVING_TASKS) for task in compiled.plan.tasks):
+        raise MissionError(
+            [
+                Diagnostic(
+                    "E308",
+                    "the mission has nothing to drive",
+                    Span(args.mission, 1, 1),
+                    "add a `go`, `follow` or `drive` statement",
+                )
+            ]
+        )
     if not args.json:
         print_diagnostics(compiled.warnings)
     noise = NoiseModel.noiseless() if args.perfect_odometry else NoiseModel()
