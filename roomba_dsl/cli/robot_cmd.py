@@ -1,10 +1,425 @@
-"""Commands of this area (filled in by its issue)."""
+"""`roomba-dsl run` (a mission on a robot) and `roomba-dsl record` (one path's odometry).
+
+Both drive a Roomba over its Open Interface with the line-following controller: a real
+one on ``--port`` (``/dev/ttyUSB0``, ``socket://host:port`` ...) or, with ``--sim``, the
+virtual Roomba, started here on a fresh pty in a background thread, on a floor taped
+along the map's lines and placed where the mission starts.
+"""
 
 from __future__ import annotations
 
+import argparse
+import contextlib
+import json
+import math
+import os
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, replace
 from typing import Any
+
+from roomba_dsl.cli.inputs import compile_mission_file
+from roomba_dsl.cli.render import print_diagnostics
+from roomba_dsl.errors import RobotError, UsageError
+from roomba_dsl.execute.dryrun import make_replanner
+from roomba_dsl.execute.executor import CrossroadReport, RunResult, execute
+from roomba_dsl.execute.legs import legs_from_plan
+from roomba_dsl.execute.pilot import Outcome, PilotConfig
+from roomba_dsl.execute.robot import SegmentEnd
+from roomba_dsl.execute.triplog import TripLogWriter
+from roomba_dsl.localize.bayes import Localizer
+from roomba_dsl.localize.profile import RobotProfile, load_profile
+from roomba_dsl.localize.shape import path_length
+from roomba_dsl.map.load import load_map
+from roomba_dsl.map.model import Map
+from roomba_dsl.map.recording import write_recording
+from roomba_dsl.robot.controller import EventKind
+from roomba_dsl.robot.link import Link
+from roomba_dsl.robot.oi import OIMode
+from roomba_dsl.robot.oirobot import OIRobot, RobotEvent, Truth
+
+SIM_SPEED = 50.0
+"""``--sim`` runs the virtual Roomba this many times faster than real time by default."""
+SIM_STALL_WALL_S = 1.0
+"""With ``--sim``, a second of wall-clock silence is a stall (not 2 robot seconds, which
+at 50x is 40 ms: a virtual robot sharing a busy machine may pause that long)."""
+
+_QUIET_EVENTS = frozenset(
+    {
+        EventKind.CROSSROAD,
+        EventKind.CORNER,
+        EventKind.TURN_DONE,
+        EventKind.SEARCH,
+        EventKind.LINE_FOUND,
+    }
+)
+"""Routine controller events, shown only with --verbose (a crossroad has its own line;
+a search that finds the line at once is how a centred robot checks it is on it)."""
 
 
 def register(top: Any, groups: dict[str, Any]) -> None:
-    """Add this module's sub-commands to the parser."""
-    del top, groups
+    """Add `run` and `record`."""
+    del groups
+    run = top.add_parser(
+        "run",
+        help="run a mission on a Roomba (--port) or the virtual Roomba (--sim)",
+        description="Compile a mission and run it with the closed-loop executor on a "
+        "Roomba that follows the taped lines: a real one on --port, or with --sim the "
+        "virtual Roomba on a pty, placed where the mission starts. Shows each crossroad "
+        "(belief, decision) as it is reached. Exit 0 when the mission succeeded, 1 when "
+        "it is wrong or the run failed (robot fault, link lost, gave up), 2 for usage "
+        "errors, 130 when interrupted (the wheels stop).",
+    )
+    run.add_argument("mission", metavar="MISSION")
+    run.add_argument("--map", metavar="MAP", help="the map file (wins over the mission's)")
+    _robot_arguments(run)
+    run.add_argument("--log", metavar="FILE", help="write the trip log (JSONL, crash-safe)")
+    run.add_argument(
+        "--open-loop",
+        action="store_true",
+        help="take the compiled actions blind: no belief checks, no replanning",
+    )
+    run.add_argument("--json", action="store_true", help="print the result as JSON at the end")
+    run.add_argument("--verbose", action="store_true", help="also show corners and finished turns")
+    run.set_defaults(handler=_run)
+
+    record = top.add_parser(
+        "record",
+        help="drive one directed path and write its odometry (CSV t,x,y,phi)",
+        description="The paper's map-building drive: follow the line from the crossroad "
+        "the robot stands on to the next one and write the odometry as CSV "
+        "(t,x,y,phi in s, m, m, rad) named after the directed path. With --sim the "
+        "virtual Roomba stands on PATH_NAME's departure crossroad, facing it. "
+        "`roomba-dsl map build MAP --recordings DIR` turns a folder of them into map "
+        "geometry.",
+    )
+    record.add_argument("path", metavar="PATH_NAME", help="the directed path driven (a1, d2 ...)")
+    record.add_argument(
+        "--map", metavar="MAP", help="the map (needed with --sim; checks PATH_NAME otherwise)"
+    )
+    _robot_arguments(record, start=False)
+    record.add_argument("--out", required=True, metavar="FILE.csv", help="the CSV to write")
+    record.add_argument("--json", action="store_true", help="print a report as JSON")
+    record.set_defaults(handler=_record)
+
+
+def _robot_arguments(p: argparse.ArgumentParser, *, start: bool = True) -> None:
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument(
+        "--port", metavar="URL", help="the robot's serial port: /dev/ttyUSB0, socket://HOST:PORT"
+    )
+    where.add_argument("--sim", action="store_true", help="start the virtual Roomba on a pty")
+    if start:
+        p.add_argument(
+            "--start",
+            metavar="SPEC",
+            help="--sim: where the virtual robot stands (d1, d1@0.5, A:E); default: on the "
+            "mission's `start on` path",
+        )
+    p.add_argument("--scenario", metavar="FILE", help="--sim: obstacles and faults (YAML)")
+    p.add_argument("--seed", type=int, help="--sim: random seed (overrides the scenario's)")
+    p.add_argument(
+        "--speed",
+        type=float,
+        metavar="X",
+        help=f"--sim: simulated time per wall time (default {SIM_SPEED:g}; 1 is real time)",
+    )
+    p.add_argument(
+        "--mode",
+        choices=("full", "safe"),
+        default="full",
+        help="OI mode (default full: in safe mode tape under a cliff sensor stops the robot)",
+    )
+    p.add_argument("--profile", metavar="FILE", help="robot profile YAML (default Roomba 521)")
+    p.add_argument(
+        "--max-segment-s",
+        type=float,
+        metavar="S",
+        help="end a drive that finds no crossroad within S robot seconds (default: no limit)",
+    )
+
+
+# -- connecting --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class _Connection:
+    """An open robot and what to say about it."""
+
+    robot: OIRobot
+    description: str
+
+
+def _check_sim_options(args: argparse.Namespace) -> None:
+    if args.max_segment_s is not None and not args.max_segment_s > 0:
+        raise UsageError(f"--max-segment-s {args.max_segment_s:g}: must be positive")
+    if args.sim:
+        if args.speed is not None and not (0 < args.speed < 1e6 and math.isfinite(args.speed)):
+            raise UsageError(f"--speed {args.speed:g}: must be a positive factor", hint="e.g. 1")
+        return
+    for name in ("start", "scenario", "seed", "speed"):
+        if getattr(args, name, None) is not None:
+            raise UsageError(
+                f"--{name} is for the virtual Roomba", hint="add --sim, or drop --" + name
+            )
+
+
+@contextlib.contextmanager
+def _open_robot(
+    args: argparse.Namespace,
+    world: Map | None,
+    start: str | None,
+    profile: RobotProfile,
+    on_event: Callable[[RobotEvent], None] | None,
+) -> Iterator[_Connection]:
+    """Connect to the robot (starting the virtual one first for --sim); always closes
+    it again: wheels stopped, robot in Passive, the virtual one's thread ended."""
+    mode = OIMode.SAFE if args.mode == "safe" else OIMode.FULL
+    if not args.sim:
+        link = Link(args.port, mode=mode)
+        robot = OIRobot(link, profile, on_event=on_event, max_segment_s=args.max_segment_s)
+        with robot:
+            yield _Connection(robot, f"{args.port}, {mode.name.title()} mode")
+        return
+
+    from roomba_dsl.sim import virtual_roomba as vr
+    from roomba_dsl.sim.scenario import Scenario, load_scenario
+    from roomba_dsl.sim.truth import FloorTruth
+
+    assert world is not None and start is not None
+    scenario = load_scenario(args.scenario, world) if args.scenario else Scenario()
+    if args.seed is not None:
+        if args.seed < 0:
+            raise UsageError(f"--seed {args.seed}: seeds are 0 or more")
+        scenario = replace(scenario, seed=args.seed)
+    speed = SIM_SPEED if args.speed is None else args.speed
+    device = vr.build_device(world, start, scenario)
+    with vr.start_in_thread(device, speed=speed) as running:
+        link = Link(
+            running.url,
+            mode=mode,
+            speed=speed,
+            stall_timeout_s=max(2.0, SIM_STALL_WALL_S * speed),
+        )
+        truth: Truth = FloorTruth(world, lambda: device.state.pose)
+        robot = OIRobot(
+            link, profile, on_event=on_event, max_segment_s=args.max_segment_s, truth=truth
+        )
+        with robot:
+            yield _Connection(
+                robot,
+                f"the virtual Roomba on {running.url} ({speed:g}x real time, "
+                f"starting at {start}), {mode.name.title()} mode",
+            )
+
+
+# -- run -----------------------------------------------------------------------------------
+
+
+def _run(args: argparse.Namespace) -> int:
+    _check_sim_options(args)
+    compiled = compile_mission_file(args.mission, args.map)
+    if not args.json:
+        print_diagnostics(compiled.warnings)
+    world = compiled.the_map
+    plan = compiled.plan
+    profile = load_profile(args.profile)
+    start = None
+    if args.sim:
+        from roomba_dsl.sim.virtual_roomba import default_start
+
+        start = args.start or plan.start or default_start(world)
+    log = TripLogWriter(args.log) if args.log else None
+    show = _Display(args.json, args.verbose)
+    try:
+        with _open_robot(args, world, start, profile, show.event) as conn:
+            show.robot = conn.robot
+            if log:
+                log.event(
+                    "run",
+                    mission=args.mission,
+                    map=compiled.map_file,
+                    robot=conn.description,
+                    start=plan.start,
+                )
+                log.flush()
+            show.header(args.mission, world.name, conn.description)
+            result = execute(
+                legs_from_plan(plan, world),
+                world,
+                conn.robot,
+                Localizer.build(world, profile),
+                make_replanner(world),
+                start=plan.start,
+                config=PilotConfig(open_loop=args.open_loop),
+                log=log,
+                on_crossroad=show.crossroad,
+            )
+            if log:
+                log.close(_outcome_word(result))
+    finally:
+        if log:
+            log.abort()  # a no-op after close(); keeps FILE.partial if the run broke
+    if args.json:
+        print(json.dumps(_run_json(result), indent=2))
+    else:
+        show.summary(result, args.log)
+    if result.outcome is Outcome.INTERRUPTED:
+        return 130
+    return 0 if result.truly_succeeded else 1
+
+
+def _outcome_word(result: RunResult) -> str:
+    if result.outcome is Outcome.SUCCESS and not result.truly_succeeded:
+        return "wrong_place"
+    return result.outcome.value
+
+
+class _Display:
+    """Live progress on the terminal: one line per crossroad, controller events between."""
+
+    def __init__(self, quiet: bool, verbose: bool) -> None:
+        self.quiet = quiet
+        self.verbose = verbose
+        self.robot: OIRobot | None = None
+
+    def header(self, mission: str, map_name: str, description: str) -> None:
+        if self.quiet:
+            return
+        print(f"{mission}: map {map_name}, {description}")
+        print(f"{'#':>3} {'time':>8}  {'at':<9} {'belief (top 3)':<40} {'decision':<14} truth")
+        sys.stdout.flush()
+
+    def event(self, event: RobotEvent) -> None:
+        if self.quiet or (event.event.kind in _QUIET_EVENTS and not self.verbose):
+            return
+        note = event.event.detail or event.event.kind.value.replace("_", " ")
+        print(f"    {event.time_s:7.2f}s  {note}")
+        sys.stdout.flush()
+
+    def crossroad(self, report: CrossroadReport) -> None:
+        if self.quiet:
+            return
+        time_s = self.robot.time_s if self.robot else 0.0
+        at_name, at_p = report.top_crossroads[0]
+        belief = "  ".join(f"{name} {p:.2f}" for name, p in report.top)
+        decision = report.decision
+        if decision.action is not None:
+            what = f"{decision.action.word} ({decision.action.code})"
+        else:
+            what = f"end: {decision.outcome.value if decision.outcome else ''}"
+        notes = "".join(
+            f" [{e.kind}]" for e in decision.events if e.kind not in ("drive", "leg_done")
+        )
+        truth = report.true_path or ""
+        if report.true_turn:
+            truth += f" ({report.true_turn})"
+        print(
+            f"{report.index:>3} {time_s:7.2f}s  {at_name} {at_p:.2f}{'':<2} {belief:<40} "
+            f"{what:<14} {truth}{notes}"
+        )
+        sys.stdout.flush()
+
+    def summary(self, result: RunResult, log_file: str | None) -> None:
+        acc = result.localization_accuracy
+        print(
+            f"outcome: {_outcome_word(result)} after {result.crossroads} crossroads, "
+            f"{result.replans} replans, {result.localize_steps} localizing steps"
+            + (f", localization accuracy {acc:.0%}" if acc is not None else "")
+            + (f" ({result.detail})" if result.detail else "")
+        )
+        if log_file:
+            print(f"wrote {log_file}")
+
+
+def _run_json(result: RunResult) -> dict[str, object]:
+    return {
+        "outcome": _outcome_word(result),
+        "success": result.truly_succeeded,
+        "detail": result.detail,
+        "crossroads": result.crossroads,
+        "replans": result.replans,
+        "localize_steps": result.localize_steps,
+        "localization_accuracy": result.localization_accuracy,
+        "steps": [
+            {
+                "crossroad": r.index,
+                "true_path": r.true_path,
+                "real_turn": r.true_turn,
+                "belief": [[n, round(p, 4)] for n, p in r.top],
+                "at": [[n, round(p, 4)] for n, p in r.top_crossroads],
+                "action": r.decision.action.word if r.decision.action else None,
+                "obstacles": r.obstacles,
+                "events": [{"kind": e.kind, **e.detail} for e in r.decision.events],
+            }
+            for r in result.reports
+        ],
+    }
+
+
+# -- record ----------------------------------------------------------------------------
+
+
+def _record(args: argparse.Namespace) -> int:
+    _check_sim_options(args)
+    world: Map | None = None
+    start = None
+    if args.map:
+        world = load_map(args.map)
+        if args.path not in world.directed_paths:
+            raise UsageError(
+                f"{args.path}: no directed path of that name in map {world.name!r}",
+                hint="directed paths: " + ", ".join(sorted(world.directed_paths)),
+            )
+        departs = world.directed_paths[args.path].departs
+        start = f"{departs.crossroad}:{departs.branch.name}"
+    elif args.sim:
+        raise UsageError("record --sim needs --map: the virtual floor is made from the map")
+    directory = os.path.dirname(os.path.abspath(args.out))
+    if not os.path.isdir(directory):
+        raise UsageError(f"{args.out}: no such folder {directory}")
+    profile = load_profile(args.profile)
+    show = _Display(args.json, verbose=False)
+    with _open_robot(args, world, start, profile, show.event) as conn:
+        if not args.json:
+            print(f"recording {args.path}: {conn.description}")
+            sys.stdout.flush()
+        segment = conn.robot.drive_to_crossroad()
+    if segment.end is not SegmentEnd.CROSSROAD:
+        raise RobotError(
+            f"recording {args.path} stopped before a crossroad: {segment.end.value}"
+            + (f" ({segment.detail})" if segment.detail else "")
+            + "; nothing written"
+        )
+    samples = segment.samples
+    try:
+        write_recording(args.out, samples)
+    except OSError as exc:
+        raise UsageError(f"{args.out}: cannot write: {exc.strerror or exc}") from exc
+    length_m = path_length(samples[:, 1:3])
+    report = {
+        "path": args.path,
+        "file": args.out,
+        "rows": int(samples.shape[0]),
+        "length_m": round(length_m, 4),
+        "duration_s": round(float(samples[-1, 0] - samples[0, 0]), 3),
+        "obstacles": segment.obstacles,
+        "true_path": segment.true_path,
+    }
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        truth = ""
+        if segment.true_path is not None:
+            truth = f"; the virtual robot really drove {segment.true_path}"
+        print(
+            f"wrote {args.out}: {args.path}, {length_m:.2f} m in "
+            f"{report['duration_s']:.1f} s, {report['rows']} rows{truth}"
+        )
+    if segment.true_path is not None and segment.true_path != args.path:
+        print(
+            f"warning: the virtual robot drove {segment.true_path}, not {args.path}",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
