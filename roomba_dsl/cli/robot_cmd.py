@@ -44,6 +44,9 @@ SIM_STALL_WALL_S = 1.0
 """With ``--sim``, a second of wall-clock silence is a stall (not 2 robot seconds, which
 at 50x is 40 ms: a virtual robot sharing a busy machine may pause that long)."""
 
+SIM_SWITCH_INTERVAL_S = 0.0005
+"""Thread hand-over interval while the virtual Roomba runs in this process."""
+
 _QUIET_EVENTS = frozenset(
     {
         EventKind.CROSSROAD,
@@ -194,23 +197,32 @@ def _open_robot(
         scenario = replace(scenario, seed=args.seed)
     speed = SIM_SPEED if args.speed is None else args.speed
     device = vr.build_device(world, start, scenario)
-    with vr.start_in_thread(device, speed=speed) as running:
-        link = Link(
-            running.url,
-            mode=mode,
-            speed=speed,
-            stall_timeout_s=max(2.0, SIM_STALL_WALL_S * speed),
-        )
-        truth: Truth = FloorTruth(world, lambda: device.state.pose)
-        robot = OIRobot(
-            link, profile, on_event=on_event, max_segment_s=args.max_segment_s, truth=truth
-        )
-        with robot:
-            yield _Connection(
-                robot,
-                f"the virtual Roomba on {running.url} ({speed:g}x real time, "
-                f"starting at {start}), {mode.name.title()} mode",
+    # The virtual Roomba's thread and the controller share the interpreter: at 50x, the
+    # default 5 ms hand-over between threads would be 17 frames of command latency.
+    switch_s = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch_s, SIM_SWITCH_INTERVAL_S))
+    try:
+        with vr.start_in_thread(device, speed=speed) as running:
+            link = Link(
+                running.url,
+                mode=mode,
+                # Past about 80x the virtual robot falls behind the pace asked for; the
+                # watchdog then must not take its late frames for a dead link.
+                speed=min(speed, SIM_SPEED),
+                stall_timeout_s=max(2.0, SIM_STALL_WALL_S * speed),
             )
+            truth: Truth = FloorTruth(world, lambda: device.state.pose)
+            robot = OIRobot(
+                link, profile, on_event=on_event, max_segment_s=args.max_segment_s, truth=truth
+            )
+            with robot:
+                yield _Connection(
+                    robot,
+                    f"the virtual Roomba on {running.url} ({speed:g}x real time, "
+                    f"starting at {start}), {mode.name.title()} mode",
+                )
+    finally:
+        sys.setswitchinterval(switch_s)
 
 
 # -- run -----------------------------------------------------------------------------------

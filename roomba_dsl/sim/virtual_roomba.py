@@ -586,7 +586,16 @@ def serve(
                 if due > MAX_BURST_TICKS or due == 0:
                     origin = now - done * tick_wall_s  # let simulated time fall behind
                     due = min(due, MAX_BURST_TICKS)
-                for _ in range(due):
+                throttle = speed > 1 and frame_bytes > 0
+                for i in range(due):
+                    if i:
+                        # Catching up: the client's commands come first, and a client
+                        # that falls behind in reading holds the device back (a closed
+                        # loop must not see its commands applied many ticks late).
+                        _handle_client(device, endpoint, 0.0)
+                        if throttle and endpoint.backlog() > BACKLOG_FRAMES * frame_bytes:
+                            origin = clock() - done * tick_wall_s
+                            break
                     out = device.tick()
                     done += 1
                     if out:
@@ -596,16 +605,21 @@ def serve(
                 if device.closed:
                     break
             wait = origin + (done + 1) * tick_wall_s - clock()
-            readable, _, _ = select.select([endpoint.fileno()], [], [], max(0.0, wait))
-            if readable:
-                data = endpoint.receive()
-                if data:
-                    reply = device.receive(data)
-                    if reply:
-                        endpoint.send(reply)
+            _handle_client(device, endpoint, max(0.0, wait))
     finally:
         endpoint.close()
     return ServeSummary(device.time_s, clock() - start, device.frames_sent, device.closed)
+
+
+def _handle_client(device: VirtualRoomba, endpoint: Endpoint, wait_s: float) -> None:
+    """Wait up to ``wait_s`` for client bytes; hand them to the device, send its reply."""
+    readable, _, _ = select.select([endpoint.fileno()], [], [], wait_s)
+    if readable:
+        data = endpoint.receive()
+        if data:
+            reply = device.receive(data)
+            if reply:
+                endpoint.send(reply)
 
 
 class RunningRoomba:
