@@ -273,7 +273,7 @@ def _run(args: argparse.Namespace) -> int:
         if log:
             log.abort()  # a no-op after close(); keeps FILE.partial if the run broke
     if args.json:
-        print(json.dumps(_run_json(result), indent=2))
+        print(json.dumps(_run_json(result, show.times_s), indent=2))
     else:
         show.summary(result, args.log)
     if result.outcome is Outcome.INTERRUPTED:
@@ -294,6 +294,8 @@ class _Display:
         self.quiet = quiet
         self.verbose = verbose
         self.robot: OIRobot | None = None
+        self.times_s: list[float] = []
+        """Stream time at each crossroad reached."""
 
     def header(self, mission: str, map_name: str, description: str) -> None:
         if self.quiet:
@@ -310,9 +312,10 @@ class _Display:
         sys.stdout.flush()
 
     def crossroad(self, report: CrossroadReport) -> None:
+        time_s = self.robot.time_s if self.robot else 0.0
+        self.times_s.append(time_s)
         if self.quiet:
             return
-        time_s = self.robot.time_s if self.robot else 0.0
         at_name, at_p = report.top_crossroads[0]
         belief = "  ".join(f"{name} {p:.2f}" for name, p in report.top)
         decision = report.decision
@@ -344,7 +347,7 @@ class _Display:
             print(f"wrote {log_file}")
 
 
-def _run_json(result: RunResult) -> dict[str, object]:
+def _run_json(result: RunResult, times_s: list[float]) -> dict[str, object]:
     return {
         "outcome": _outcome_word(result),
         "success": result.truly_succeeded,
@@ -356,6 +359,7 @@ def _run_json(result: RunResult) -> dict[str, object]:
         "steps": [
             {
                 "crossroad": r.index,
+                "time_s": round(time_s, 3),
                 "true_path": r.true_path,
                 "real_turn": r.true_turn,
                 "belief": [[n, round(p, 4)] for n, p in r.top],
@@ -364,7 +368,7 @@ def _run_json(result: RunResult) -> dict[str, object]:
                 "obstacles": r.obstacles,
                 "events": [{"kind": e.kind, **e.detail} for e in r.decision.events],
             }
-            for r in result.reports
+            for r, time_s in zip(result.reports, times_s, strict=True)
         ],
     }
 
