@@ -1,8 +1,10 @@
 """Dry-runs: a compiled mission on the topological simulator, once or many times.
 
-The closed loop is the executor's (:func:`roomba_dsl.execute.executor.execute`); this
-module builds what it needs (legs, the replanner, the filter, a seeded
-TopologicalRobot per trial) and summarizes Monte Carlo trials.
+One trial is the executor's closed loop (:func:`roomba_dsl.execute.executor.execute`)
+on a seeded TopologicalRobot; this module builds what it needs (legs, the replanner,
+the filter, the turn model). Many trials run in lock step
+(:mod:`roomba_dsl.execute.montecarlo`: the same decisions, noise and filter, batched
+across trials), and trial ``i`` of ``trials(N, S)`` is ``trial(S + i)``.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 from roomba_dsl.errors import PlanError, UsageError
 from roomba_dsl.execute.executor import CrossroadReport, RunResult, execute
 from roomba_dsl.execute.legs import legs_from_plan
+from roomba_dsl.execute.montecarlo import DEFAULT_SLOTS, run_lockstep
 from roomba_dsl.execute.pilot import Leg, PilotConfig, Replanner
 from roomba_dsl.execute.stats import Summary, summarize
 from roomba_dsl.execute.triplog import TripLogWriter
@@ -24,7 +27,7 @@ from roomba_dsl.map.model import Map
 from roomba_dsl.mission.model import Goal, Plan, Step
 from roomba_dsl.mission.plan import plan_route
 from roomba_dsl.sim.noise import NoiseModel
-from roomba_dsl.sim.topological import TopologicalRobot
+from roomba_dsl.sim.topological import TopologicalRobot, TurnModel
 
 
 def make_replanner(the_map: Map) -> Replanner:
@@ -57,6 +60,8 @@ class DryRun:
     config: PilotConfig
     perfect_turns: bool = False
     """The robot always takes the commanded turn (odometry still drifts)."""
+    turns: TurnModel | None = None
+    """The map's turn model, shared by every trial (built by :meth:`prepare`)."""
 
     @classmethod
     def prepare(
@@ -83,6 +88,7 @@ class DryRun:
             noise=noise or NoiseModel(),
             config=config,
             perfect_turns=perfect_turns,
+            turns=TurnModel(the_map),
         )
 
     def true_start(self, rng: np.random.Generator) -> str:
@@ -106,7 +112,13 @@ class DryRun:
         rng = np.random.default_rng(seed)
         start = self.true_start(rng)
         robot = TopologicalRobot(
-            self.the_map, start, rng, self.profile, self.noise, perfect_turns=self.perfect_turns
+            self.the_map,
+            start,
+            rng,
+            self.profile,
+            self.noise,
+            perfect_turns=self.perfect_turns,
+            turns=self.turns,
         )
         result = execute(
             self.legs,
@@ -128,23 +140,27 @@ class DryRun:
         count: int,
         seed: int,
         progress: Callable[[int, int], None] | None = None,
+        *,
+        slots: int = DEFAULT_SLOTS,
     ) -> tuple[Summary, bool]:
-        """``count`` trials seeded ``seed, seed + 1, ...``; stops early on Ctrl-C.
+        """``count`` trials seeded ``seed, seed + 1, ...``, in lock step; stops early on
+        Ctrl-C.
 
+        Args:
+            progress: called with (trials finished, count) as trials finish.
+            slots: trials in flight at once (:func:`run_lockstep`).
         Returns:
-            The summary of the trials run, and whether all ``count`` ran.
+            The summary of the trials run (after a Ctrl-C: those finished before the
+            first unfinished one), and whether all ``count`` ran.
+        Raises:
+            UsageError: ``count`` < 1.
+            KeyboardInterrupt: Ctrl-C before any trial finished.
         """
         if count < 1:
             raise UsageError(f"--trials {count}: need at least one trial")
-        results: list[RunResult] = []
-        complete = True
-        try:
-            for i in range(count):
-                results.append(self.trial(seed + i, keep_reports=False))
-                if progress:
-                    progress(i + 1, count)
-        except KeyboardInterrupt:
-            complete = False
-            if not results:
-                raise
+        results, complete = run_lockstep(
+            self, range(seed, seed + count), slots=slots, progress=progress
+        )
+        if not results:
+            raise KeyboardInterrupt
         return summarize(results), complete

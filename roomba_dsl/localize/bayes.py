@@ -37,7 +37,7 @@ reverse transitions, the reference bank) and wraps them.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -45,7 +45,7 @@ import numpy as np
 import numpy.typing as npt
 
 from roomba_dsl.localize.profile import LocalizationParams, RobotProfile
-from roomba_dsl.localize.shape import ReferenceBank, log_likelihoods, shape_costs
+from roomba_dsl.localize.shape import ReferenceBank, log_likelihoods, shape_costs_batch
 from roomba_dsl.map.model import Action, Map
 
 FloatArray = npt.NDArray[np.float64]
@@ -63,36 +63,102 @@ class Transitions:
     prob: FloatArray
 
 
+ACTIONS: tuple[Action, ...] = tuple(Action)
+"""The order of the stacked transition tables (``Localizer._src``, ``_prob``)."""
+_ACTION_CODE = {action: a for a, action in enumerate(ACTIONS)}
+
+
 def build_transitions(map_: Map, names: tuple[str, ...]) -> Mapping[Action, Transitions]:
-    """The reverse transition table of every action, from :meth:`Map.exits`."""
+    """The reverse transition table of every action, from :meth:`Map.exits`.
+
+    All actions share one width W (padding has ``prob == 0``), so the tables stack
+    into one ``(A, N, W)`` array for trials that commanded different actions.
+    """
+    src, prob = _transition_tables(map_, names)
+    return MappingProxyType(
+        {action: Transitions(src[a], prob[a]) for a, action in enumerate(ACTIONS)}
+    )
+
+
+def _transition_tables(map_: Map, names: tuple[str, ...]) -> tuple[IntArray, FloatArray]:
+    """``(A, N, W)`` source indices and probabilities of every action's reverse table.
+
+    ``Map.exits(arrive_on, action)`` depends on the arrival crossroad only through its
+    reliability table and which branches it has, and on the arriving path only through
+    the branch it arrives by; its exits leave by branches. So the map is asked once per
+    kind of (crossroad, arrival branch) and the answer is carried to every crossroad of
+    that kind by branch: a 100x100 grid asks 4 x a few dozen questions, not 160,000.
+    Within a state's row the sources are in state order (what summing them relies on
+    to give the same numbers as a row built path by path).
+    """
+    n = len(names)
     index = {name: i for i, name in enumerate(names)}
-    out: dict[Action, Transitions] = {}
-    for action in Action:
-        incoming: list[list[tuple[int, float]]] = [[] for _ in names]
-        for i, name in enumerate(names):
-            for ex in map_.exits(name, action):
-                if ex.p > 0.0:
-                    incoming[index[ex.depart_on.name]].append((i, ex.p))
-        width = max(1, max(len(row) for row in incoming))
-        src = np.zeros((len(names), width), dtype=np.intp)
-        prob = np.zeros((len(names), width))
-        for q, row in enumerate(incoming):
-            for w, (i, p) in enumerate(row):
-                src[q, w] = i
-                prob[q, w] = p
-        out[action] = Transitions(src, prob)
-    return MappingProxyType(out)
+    crossroad_ids = {name: c for c, name in enumerate(map_.crossroads)}
+    # Departing path index by (crossroad, branch), -1 where the branch has no path.
+    departing = np.full((len(crossroad_ids), 4), -1, dtype=np.intp)
+    for name, c in crossroad_ids.items():
+        for dp in map_.departing(name):
+            departing[c, dp.departs.branch.index] = index[dp.name]
+    tables: dict[int, object] = {}  # keeps each reliability table alive while its id is a key
+    kinds: dict[tuple[int, tuple[int, ...], int], int] = {}
+    representative: list[str] = []
+    kind_of = np.empty(n, dtype=np.intp)
+    at = np.empty(n, dtype=np.intp)
+    for i, name in enumerate(names):
+        dp = map_.directed_paths[name]
+        crossroad = dp.destination
+        table = map_.reliability_at(crossroad)
+        tables[id(table)] = table
+        branches = tuple(d.departs.branch.index for d in map_.departing(crossroad))
+        key = (id(table), branches, dp.arrives.branch.index)
+        kind = kinds.get(key)
+        if kind is None:
+            kind = kinds[key] = len(representative)
+            representative.append(name)
+        kind_of[i] = kind
+        at[i] = crossroad_ids[crossroad]
+    rows: list[tuple[IntArray, IntArray, FloatArray]] = []
+    for action in ACTIONS:
+        # Per kind: the branches its exits leave by and their probabilities.
+        exit_branch = np.full((len(representative), 4), -1, dtype=np.intp)
+        exit_p = np.zeros((len(representative), 4))
+        for kind, name in enumerate(representative):
+            for w, ex in enumerate(map_.exits(name, action)):
+                exit_branch[kind, w] = ex.depart_on.departs.branch.index
+                exit_p[kind, w] = ex.p
+        branch = exit_branch[kind_of]  # (N, 4)
+        p = exit_p[kind_of]
+        dst = np.where(branch >= 0, departing[at[:, None], np.maximum(branch, 0)], -1)
+        keep = (p > 0.0) & (dst >= 0)
+        src = np.broadcast_to(np.arange(n)[:, None], branch.shape)
+        rows.append((dst[keep], src[keep], p[keep]))
+    width = 1
+    for dst, _, _ in rows:
+        if dst.size:
+            width = max(width, int(np.bincount(dst, minlength=n).max()))
+    src_all = np.zeros((len(ACTIONS), n, width), dtype=np.intp)
+    prob_all = np.zeros((len(ACTIONS), n, width))
+    for a, (dst, src, p) in enumerate(rows):
+        order = np.lexsort((src, dst))
+        dst, src, p = dst[order], src[order], p[order]
+        first = np.searchsorted(dst, dst, side="left")
+        slot = np.arange(dst.shape[0]) - first
+        src_all[a, dst, slot] = src
+        prob_all[a, dst, slot] = p
+    return src_all, prob_all
 
 
 # -- pure functions over log beliefs -------------------------------------------------
+#
+# Each works on a (K, N) matrix of log beliefs, one trial per row, and every operation
+# runs along a row: row k is bit for bit what the same belief gives alone. The (N,)
+# forms are these with K = 1, so a single trial and a Monte Carlo trial cannot drift
+# apart.
 
 
 def logsumexp(log_values: FloatArray) -> float:
     """``log(sum(exp(v)))`` without overflow; ``-inf`` when every value is ``-inf``."""
-    peak = float(np.max(log_values))
-    if not math.isfinite(peak):  # all -inf: -inf; an inf or NaN entry: that
-        return peak
-    return peak + math.log(float(np.exp(log_values - peak).sum()))
+    return float(normalize_rows(np.asarray(log_values, dtype=float)[None])[1][0])
 
 
 def normalize(log_values: FloatArray) -> tuple[FloatArray, float]:
@@ -102,12 +168,25 @@ def normalize(log_values: FloatArray) -> tuple[FloatArray, float]:
     without a finite entry comes back unchanged with a non-finite total; the caller
     decides (see :func:`correct`).
     """
-    peak = float(np.max(log_values))
-    if not math.isfinite(peak):
-        return log_values, peak
-    shifted = log_values - peak
-    rest = math.log(float(np.exp(shifted).sum()))
-    shifted -= rest
+    shifted, totals = normalize_rows(np.asarray(log_values, dtype=float)[None])
+    return shifted[0], float(totals[0])
+
+
+def normalize_rows(log_values: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """:func:`normalize` of each row of ``(K, N)``; returns ``(K, N)`` and ``(K,)`` totals."""
+    peak = np.max(log_values, axis=1)
+    finite = np.isfinite(peak)
+    if not finite.all():  # such rows come back as they are, their total the peak
+        shifted = log_values.copy()
+        totals = peak.copy()
+        if finite.any():
+            rows, row_totals = normalize_rows(log_values[finite])
+            shifted[finite] = rows
+            totals[finite] = row_totals
+        return shifted, totals
+    shifted = log_values - peak[:, None]
+    rest = np.log(np.exp(shifted).sum(axis=1))
+    shifted -= rest[:, None]
     return shifted, peak + rest
 
 
@@ -129,20 +208,46 @@ def predict(log_belief: FloatArray, transitions: Transitions, kidnap_p: float) -
         under this action gets ``-inf`` when ``kidnap_p`` is 0. A belief without a
         finite entry gives the uniform prior.
     """
-    peak = float(np.max(log_belief))
-    if not math.isfinite(peak):  # no usable belief: start over (the caller sees `reset` later)
-        return uniform(log_belief.shape[0])
-    weights = np.exp(log_belief - peak)  # in (0, 1]; states below e^-745 of the peak are 0
-    mass: FloatArray = (transitions.prob * weights[transitions.src]).sum(axis=1)
+    rows = np.asarray(log_belief, dtype=float)[None]
+    prior: FloatArray = predict_rows(rows, transitions.src[None], transitions.prob[None], kidnap_p)[
+        0
+    ]
+    return prior
+
+
+def predict_rows(
+    log_beliefs: FloatArray, src: IntArray, prob: FloatArray, kidnap_p: float
+) -> FloatArray:
+    """:func:`predict` of each row of ``(K, N)``, each with its own action's table.
+
+    Args:
+        src, prob: ``(K, N, W)`` reverse transitions per row, or ``(1, N, W)`` for one
+            table shared by every row.
+    """
+    count, n = log_beliefs.shape
+    peak = np.max(log_beliefs, axis=1)
+    usable = np.isfinite(peak)
+    if not usable.all():  # no usable belief: start over (the caller sees `reset` later)
+        restart: FloatArray = np.tile(uniform(n), (count, 1))
+        if usable.any():
+            keep = np.flatnonzero(usable)
+            rows_src = src if src.shape[0] == 1 else src[keep]
+            rows_prob = prob if prob.shape[0] == 1 else prob[keep]
+            restart[keep] = predict_rows(log_beliefs[keep], rows_src, rows_prob, kidnap_p)
+        return restart
+    weights = np.exp(log_beliefs - peak[:, None])  # in (0, 1]; below e^-745 of the peak: 0
+    gathered = weights[np.arange(count)[:, None, None], src]  # (K, N, W)
+    gathered *= prob
+    mass: FloatArray = gathered.sum(axis=2)
     prior: FloatArray
     if kidnap_p > 0.0:
         mass *= 1.0 - kidnap_p
-        mass += kidnap_p * float(weights.sum()) / weights.shape[0]
+        mass += (kidnap_p * weights.sum(axis=1) / n)[:, None]
         prior = np.log(mass)
     else:
-        prior = np.full(mass.shape[0], -math.inf)
+        prior = np.full(mass.shape, -math.inf)
         np.log(mass, out=prior, where=mass > 0.0)
-    prior += peak
+    prior += peak[:, None]
     return prior
 
 
@@ -155,25 +260,45 @@ def correct(log_prior: FloatArray, log_likelihood: FloatArray) -> tuple[FloatArr
         ``reset`` is True when the product had no finite entry, in which case the
         posterior is the likelihood alone (a uniform prior) and the evidence ``-inf``.
     """
-    posterior, evidence = normalize(log_prior + log_likelihood)
-    if math.isfinite(evidence):
-        return posterior, evidence, False
-    fallback = np.where(np.isfinite(log_likelihood), log_likelihood, -math.inf)
-    posterior, total = normalize(fallback)
-    if not math.isfinite(total):
-        posterior = uniform(log_prior.shape[0])
-    return posterior, -math.inf, True
+    posterior, evidence, reset = correct_rows(
+        np.asarray(log_prior, dtype=float)[None], np.asarray(log_likelihood, dtype=float)[None]
+    )
+    return posterior[0], float(evidence[0]), bool(reset[0])
+
+
+def correct_rows(
+    log_prior: FloatArray, log_likelihood: FloatArray
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+    """:func:`correct` of each row of ``(K, N)``: posteriors, ``(K,)`` evidence and resets."""
+    posterior, evidence = normalize_rows(log_prior + log_likelihood)
+    reset = ~np.isfinite(evidence)
+    if reset.any():
+        rows = np.flatnonzero(reset)
+        likelihood = log_likelihood[rows]
+        fallback = np.where(np.isfinite(likelihood), likelihood, -math.inf)
+        restarted, total = normalize_rows(fallback)
+        restarted[~np.isfinite(total)] = uniform(log_prior.shape[1])
+        posterior[rows] = restarted
+        evidence[rows] = -math.inf
+    return posterior, evidence, reset
 
 
 def entropy_fraction(log_belief: FloatArray) -> float:
     """Entropy of the belief over ``log N``: 0 for certainty, 1 for uniform."""
-    n = log_belief.shape[0]
+    return float(entropy_fractions(np.asarray(log_belief, dtype=float)[None])[0])
+
+
+def entropy_fractions(log_beliefs: FloatArray) -> FloatArray:
+    """:func:`entropy_fraction` of each row of ``(K, N)``."""
+    count, n = log_beliefs.shape
     if n < 2:
-        return 0.0
-    p = np.exp(log_belief)
-    finite = p > 0.0
-    entropy = -float(np.dot(p[finite], log_belief[finite]))
-    return max(0.0, entropy / math.log(n))
+        return np.zeros(count)
+    p = np.exp(log_beliefs)
+    terms = np.zeros_like(p)
+    np.multiply(p, log_beliefs, out=terms, where=p > 0.0)
+    entropy = -terms.sum(axis=1)
+    fractions: FloatArray = np.maximum(0.0, entropy / math.log(n))
+    return fractions
 
 
 # -- the per-map filter ------------------------------------------------------------------
@@ -192,6 +317,29 @@ class Measurement:
 
 
 @dataclass(frozen=True, eq=False)
+class Measurements:
+    """What K segments say about every state, one row per segment (see Measurement)."""
+
+    log_likelihood: FloatArray
+    """(K, N) log L(z | path), floored."""
+    shape_costs_m: FloatArray
+    """(K, U) shape cost J per distinct shape of the bank (expand with ``bank.shape_of``)."""
+    unmatched: npt.NDArray[np.bool_]
+    """(K,) every path's J is above the gate."""
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[Measurements]) -> Measurements:
+        """The rows of ``parts``, in order (segments of different lengths, measured apart)."""
+        if len(parts) == 1:
+            return parts[0]
+        return cls(
+            np.concatenate([m.log_likelihood for m in parts]),
+            np.concatenate([m.shape_costs_m for m in parts]),
+            np.concatenate([m.unmatched for m in parts]),
+        )
+
+
+@dataclass(frozen=True, eq=False)
 class Estimate:
     """The belief after one filter step and what to know about the step."""
 
@@ -204,10 +352,37 @@ class Estimate:
 
 
 @dataclass(frozen=True, eq=False)
+class Estimates:
+    """K filter steps at once, one row per trial (see :class:`Estimate`)."""
+
+    log_belief: FloatArray
+    """(K, N)"""
+    log_evidence: FloatArray
+    unmatched: npt.NDArray[np.bool_]
+    reset: npt.NDArray[np.bool_]
+    entropy_fraction: FloatArray
+    lost: npt.NDArray[np.bool_]
+
+    def row(self, k: int) -> Estimate:
+        """Trial ``k``'s step as an :class:`Estimate`."""
+        return Estimate(
+            log_belief=self.log_belief[k],
+            log_evidence=float(self.log_evidence[k]),
+            unmatched=bool(self.unmatched[k]),
+            reset=bool(self.reset[k]),
+            entropy_fraction=float(self.entropy_fraction[k]),
+            lost=bool(self.lost[k]),
+        )
+
+
+@dataclass(frozen=True, eq=False)
 class Localizer:
     """The Bayes filter for one map: built once (:meth:`build`), then pure steps.
 
     State ``i`` is directed path ``names[i]``; beliefs are ``(N,)`` natural-log arrays.
+    Every step also has a batched form over ``(K, N)`` matrices (one trial per row,
+    each with its own action and segment) for Monte Carlo runs; the single-trial
+    methods are those with K = 1, so both give the same numbers.
     """
 
     names: tuple[str, ...]
@@ -219,6 +394,13 @@ class Localizer:
     bank: ReferenceBank
     params: LocalizationParams
     _starts: Mapping[str, tuple[int, ...]]
+    _src: IntArray
+    """(A, N, W) every action's reverse-transition sources, in :data:`ACTIONS` order."""
+    _prob: FloatArray
+    _arrivals: IntArray
+    """(C, V) the states arriving at each crossroad, in state order (padding: 0)."""
+    _arrival_weight: FloatArray
+    """(C, V) 1 for a real entry of ``_arrivals``, 0 for padding."""
 
     @classmethod
     def build(cls, map_: Map, profile: RobotProfile) -> Localizer:
@@ -237,16 +419,24 @@ class Localizer:
             starts.setdefault(station, starts[crossroad])
         for name in names:
             starts.setdefault(name, (index[name],))
+        src, prob = _transition_tables(map_, names)
+        arrivals, arrival_weight = _arrival_table(destination, len(crossroads))
         params = profile.localization
         return cls(
             names=names,
             index=MappingProxyType(index),
             crossroads=crossroads,
             destination=destination,
-            transitions=build_transitions(map_, names),
+            transitions=MappingProxyType(
+                {action: Transitions(src[a], prob[a]) for a, action in enumerate(ACTIONS)}
+            ),
             bank=ReferenceBank.build(map_, params.resample_points),
             params=params,
             _starts=MappingProxyType(starts),
+            _src=src,
+            _prob=prob,
+            _arrivals=arrivals,
+            _arrival_weight=arrival_weight,
         )
 
     @property
@@ -284,7 +474,20 @@ class Localizer:
 
     def predict(self, log_belief: FloatArray, action: Action) -> FloatArray:
         """Eq. 7 for the commanded ``action`` (kidnap mixture included)."""
-        return predict(log_belief, self.transitions[action], self.params.kidnap_p)
+        prior: FloatArray = self.predict_batch(
+            np.asarray(log_belief, dtype=float)[None], (action,)
+        )[0]
+        return prior
+
+    def predict_batch(self, log_beliefs: FloatArray, actions: Sequence[Action]) -> FloatArray:
+        """:meth:`predict` of each row of ``(K, N)`` with its own commanded action."""
+        codes = [_ACTION_CODE[a] for a in actions] if len(set(actions)) > 1 else None
+        if codes is None:  # one table for every row: no copy
+            a = _ACTION_CODE[actions[0]]
+            src, prob = self._src[a : a + 1], self._prob[a : a + 1]
+        else:
+            src, prob = self._src[codes], self._prob[codes]
+        return predict_rows(log_beliefs, src, prob, self.params.kidnap_p)
 
     def measure(self, samples: npt.ArrayLike) -> Measurement:
         """Shape-match a segment's odometry against every directed path.
@@ -294,24 +497,42 @@ class Localizer:
         """
         rows = np.asarray(samples, dtype=float)
         xy = rows[:, 1:3] if rows.ndim == 2 and rows.shape[1] >= 3 else rows.reshape(-1, 2)
+        batch = self.measure_batch(xy[None])
+        return Measurement(
+            log_likelihood=batch.log_likelihood[0],
+            costs_m=batch.shape_costs_m[0][self.bank.shape_of],
+            unmatched=bool(batch.unmatched[0]),
+        )
+
+    def measure_batch(self, xy: FloatArray) -> Measurements:
+        """:meth:`measure` of K segments of equal sample count, ``(K, n, 2)`` positions."""
         p = self.params
         # Per distinct shape, then expanded to the states (a grid has few shapes).
-        costs = shape_costs(self.bank, xy, p.scale_min, p.scale_max)
+        costs = shape_costs_batch(self.bank, xy, p.scale_min, p.scale_max)
         log_lik = log_likelihoods(costs, p.tau_m, p.gate_m)
-        return Measurement(
-            log_likelihood=log_lik[self.bank.shape_of],
-            costs_m=costs[self.bank.shape_of],
-            unmatched=bool(np.min(costs) > p.gate_m),
+        return Measurements(
+            log_likelihood=log_lik[:, self.bank.shape_of],
+            shape_costs_m=costs,
+            unmatched=np.min(costs, axis=1) > p.gate_m,
         )
 
     def correct(self, log_prior: FloatArray, measurement: Measurement) -> Estimate:
         """Eq. 8-9 with ``measurement``, and the step's report."""
-        posterior, evidence, reset = correct(log_prior, measurement.log_likelihood)
-        flat = entropy_fraction(posterior)
-        return Estimate(
+        batch = Measurements(
+            measurement.log_likelihood[None],
+            np.empty((1, 0)),
+            np.array([measurement.unmatched]),
+        )
+        return self.correct_batch(np.asarray(log_prior, dtype=float)[None], batch).row(0)
+
+    def correct_batch(self, log_priors: FloatArray, measurements: Measurements) -> Estimates:
+        """:meth:`correct` of each row of ``(K, N)`` with its own measurement."""
+        posterior, evidence, reset = correct_rows(log_priors, measurements.log_likelihood)
+        flat = entropy_fractions(posterior)
+        return Estimates(
             log_belief=posterior,
             log_evidence=evidence,
-            unmatched=measurement.unmatched,
+            unmatched=measurements.unmatched,
             reset=reset,
             entropy_fraction=flat,
             lost=flat > self.params.lost_entropy_fraction,
@@ -322,31 +543,92 @@ class Localizer:
     ) -> Estimate:
         """One crossroad: predict with ``action`` (None: no prediction, the first
         segment), then correct with the segment's ``samples``."""
-        prior = log_belief if action is None else self.predict(log_belief, action)
-        return self.correct(prior, self.measure(samples))
+        rows = np.asarray(samples, dtype=float)
+        xy = rows[:, 1:3] if rows.ndim == 2 and rows.shape[1] >= 3 else rows.reshape(-1, 2)
+        belief = np.asarray(log_belief, dtype=float)[None]
+        return self.advance_batch(belief, (action,), self.measure_batch(xy[None])).row(0)
+
+    def advance_batch(
+        self,
+        log_beliefs: FloatArray,
+        actions: Sequence[Action | None],
+        measurements: Measurements,
+    ) -> Estimates:
+        """:meth:`update` of each row of ``(K, N)``: predict with its action (None: not
+        at all) and correct with its measurement."""
+        moved = [k for k, a in enumerate(actions) if a is not None]
+        if len(moved) == len(actions):
+            priors = self.predict_batch(log_beliefs, actions)  # type: ignore[arg-type]
+        elif not moved:
+            priors = log_beliefs
+        else:
+            priors = log_beliefs.copy()
+            chosen = [actions[k] for k in moved]
+            priors[moved] = self.predict_batch(log_beliefs[moved], chosen)  # type: ignore[arg-type]
+        return self.correct_batch(priors, measurements)
 
     # -- reading beliefs -------------------------------------------------------------
 
     def probabilities(self, log_belief: FloatArray) -> FloatArray:
         """The belief as probabilities over directed paths (sums to 1)."""
-        p = np.exp(log_belief - np.max(log_belief))
-        total: FloatArray = p / p.sum()
-        return total
+        p: FloatArray = self.probabilities_batch(np.asarray(log_belief, dtype=float)[None])[0]
+        return p
+
+    def probabilities_batch(self, log_beliefs: FloatArray) -> FloatArray:
+        """:meth:`probabilities` of each row of ``(K, N)``."""
+        p: FloatArray = np.exp(log_beliefs - np.max(log_beliefs, axis=1, keepdims=True))
+        p /= p.sum(axis=1, keepdims=True)
+        return p
 
     def crossroad_probabilities(self, log_belief: FloatArray) -> FloatArray:
         """p(at crossroad c) = sum of the paths arriving there, in ``crossroads`` order."""
-        counts = np.bincount(
-            self.destination, weights=self.probabilities(log_belief), minlength=len(self.crossroads)
-        )
-        return np.asarray(counts, dtype=np.float64)
+        at: FloatArray = self.crossroads_of(self.probabilities(log_belief)[None])[0]
+        return at
+
+    def crossroads_of(self, p: FloatArray) -> FloatArray:
+        """``(K, C)`` crossroad probabilities from ``(K, N)`` path probabilities."""
+        arrivals, weight = self._arrivals, self._arrival_weight
+        # Added in state order, one arriving path at a time (at most one per branch).
+        total = p[:, arrivals[:, 0]] * weight[:, 0]
+        for v in range(1, arrivals.shape[1]):
+            total += p[:, arrivals[:, v]] * weight[:, v]
+        return total
+
+    def best_batch(
+        self, log_beliefs: FloatArray
+    ) -> tuple[IntArray, FloatArray, IntArray, FloatArray]:
+        """Per row of ``(K, N)``: the most likely state and its probability, the most
+        likely crossroad (index into ``crossroads``) and its probability; ties go to
+        the first in order, as in :meth:`top` and :meth:`top_crossroads`."""
+        p = self.probabilities_batch(log_beliefs)
+        rows = np.arange(p.shape[0])
+        state = np.argmax(p, axis=1)
+        at = self.crossroads_of(p)
+        crossroad = np.argmax(at, axis=1)
+        return state, p[rows, state], crossroad, at[rows, crossroad]
 
     def top(self, log_belief: FloatArray, k: int = 1) -> tuple[tuple[str, float], ...]:
-        """The ``k`` most likely directed paths with their probabilities, best first."""
+        """The ``k`` most likely directed paths with their probabilities, best first
+        (ties: map order)."""
         return _top(self.names, self.probabilities(log_belief), k)
 
     def top_crossroads(self, log_belief: FloatArray, k: int = 1) -> tuple[tuple[str, float], ...]:
-        """The ``k`` most likely crossroads with their probabilities, best first."""
+        """The ``k`` most likely crossroads with their probabilities, best first
+        (ties: map order)."""
         return _top(self.crossroads, self.crossroad_probabilities(log_belief), k)
+
+
+def _arrival_table(destination: IntArray, crossroads: int) -> tuple[IntArray, FloatArray]:
+    order = np.argsort(destination, kind="stable")  # state order within a crossroad
+    counts = np.bincount(destination, minlength=crossroads)
+    width = max(1, int(counts.max()) if counts.size else 1)
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    slot = np.arange(order.shape[0]) - first[destination[order]]
+    arrivals = np.zeros((crossroads, width), dtype=np.intp)
+    weight = np.zeros((crossroads, width))
+    arrivals[destination[order], slot] = order
+    weight[destination[order], slot] = 1.0
+    return arrivals, weight
 
 
 def run_trip(
@@ -369,9 +651,14 @@ def run_trip(
 
 
 def _top(names: tuple[str, ...], p: FloatArray, k: int) -> tuple[tuple[str, float], ...]:
-    k = max(0, min(k, p.shape[0]))
+    n = p.shape[0]
+    k = max(0, min(k, n))
     if k == 0:
         return ()
-    best = np.argpartition(-p, k - 1)[:k] if k < p.shape[0] else np.arange(p.shape[0])
-    order = best[np.lexsort((best, -p[best]))]  # ties: map order
+    if k < n:  # every state at least as likely as the k-th: ties at the edge included
+        kth = np.partition(p, n - k)[n - k]
+        candidates = np.flatnonzero(p >= kth)
+    else:
+        candidates = np.arange(n)
+    order = candidates[np.lexsort((candidates, -p[candidates]))][:k]  # ties: map order
     return tuple((names[i], float(p[i])) for i in order)

@@ -71,27 +71,54 @@ def integrate_wheel_travel(
         ``(n + 1, 3)`` array of ``x, y, phi``; row 0 is ``start``. ``phi`` is not
         wrapped, so it stays continuous (a loop ends near ``2 pi``, not 0).
     """
+    left = np.asarray(ds_left_m, dtype=float).reshape(1, -1)
+    right = np.asarray(ds_right_m, dtype=float).reshape(1, -1)
+    x0, y0, phi0 = (np.array([v]) for v in (start.x_m, start.y_m, start.phi_rad))
+    poses: FloatArray = integrate_wheel_travel_batch(left, right, wheel_base_m, x0, y0, phi0)[0]
+    return poses
+
+
+def integrate_wheel_travel_batch(
+    ds_left_m: FloatArray,
+    ds_right_m: FloatArray,
+    wheel_base_m: float,
+    x0_m: FloatArray,
+    y0_m: FloatArray,
+    phi0_rad: FloatArray,
+) -> FloatArray:
+    """:func:`integrate_wheel_travel` for K drives at once (Monte Carlo trials).
+
+    Args:
+        ds_left_m, ds_right_m: ``(K, n)`` wheel travel per sample, one drive per row.
+        x0_m, y0_m, phi0_rad: ``(K,)`` the pose before each drive's first sample.
+    Returns:
+        ``(K, n + 1, 3)``. Every operation works along a row, so row k is bit for bit
+        what the same drive gives alone (the single-drive form is this with K = 1).
+    """
     left = np.asarray(ds_left_m, dtype=float)
     right = np.asarray(ds_right_m, dtype=float)
-    n = left.shape[0]
-    out = np.empty((n + 1, 3))
+    k, n = left.shape
+    out = np.empty((k, n + 1, 3))
     # eq. 5: phi(k+1) = phi(k) + w T; eq. 1: w T = (ds_r - ds_l) / L
-    phi = np.empty(n + 1)
-    phi[0] = 0.0
-    np.cumsum(right - left, out=phi[1:])
+    phi = np.empty((k, n + 1))
+    phi[:, 0] = 0.0
+    np.cumsum(right - left, axis=1, out=phi[:, 1:])
     phi *= 1.0 / wheel_base_m
-    phi += start.phi_rad
+    phi += np.asarray(phi0_rad, dtype=float)[:, None]
     # eq. 2-4: v T = (ds_r + ds_l) / 2 along the heading *before* the step (Euler),
-    # as one complex cumulative sum: x + i y.
-    step = np.exp(1j * phi[:-1])
+    # as one complex cumulative sum per row: x + i y.
+    step = np.exp(1j * phi[:, :-1])
     step *= (right + left) * 0.5
-    out[0, :2] = start.x_m, start.y_m
-    moved = np.cumsum(step)
-    out[1:, 0] = moved.real
-    out[1:, 1] = moved.imag
-    out[1:, 0] += start.x_m
-    out[1:, 1] += start.y_m
-    out[:, 2] = phi
+    x0 = np.asarray(x0_m, dtype=float)
+    y0 = np.asarray(y0_m, dtype=float)
+    out[:, 0, 0] = x0
+    out[:, 0, 1] = y0
+    moved = np.cumsum(step, axis=1)
+    out[:, 1:, 0] = moved.real
+    out[:, 1:, 1] = moved.imag
+    out[:, 1:, 0] += x0[:, None]
+    out[:, 1:, 1] += y0[:, None]
+    out[:, :, 2] = phi
     return out
 
 

@@ -59,20 +59,78 @@ def resample(xy: npt.ArrayLike, n: int) -> FloatArray:
     Returns:
         ``(n, 2)``; a polyline of no length gives ``n`` copies of its point.
     """
-    points = np.asarray(xy, dtype=float).reshape(-1, 2)
-    arc = np.empty(points.shape[0])
-    arc[0] = 0.0
-    np.cumsum(np.hypot(np.diff(points[:, 0]), np.diff(points[:, 1])), out=arc[1:])
-    total = float(arc[-1])
-    if total <= 0.0:
-        return np.repeat(points[:1], n, axis=0)
-    # Repeated points give repeated arc values; np.interp then picks either copy of
-    # what is the same point, so they need no removing.
-    where = _fractions(n) * total
-    out = np.empty((n, 2))
-    out[:, 0] = np.interp(where, arc, points[:, 0])
-    out[:, 1] = np.interp(where, arc, points[:, 1])
+    points = np.asarray(xy, dtype=float).reshape(1, -1, 2)
+    out: FloatArray = resample_batch(points, n)[0]
     return out
+
+
+def resample_batch(xy: npt.ArrayLike, n: int) -> FloatArray:
+    """:func:`resample` of K polylines of k points each, ``(K, k, 2)`` ▶ ``(K, n, 2)``."""
+    points = np.asarray(xy, dtype=float)
+    x, y = _resample_rows(
+        np.ascontiguousarray(points[:, :, 0]), np.ascontiguousarray(points[:, :, 1]), n
+    )
+    return np.stack([x, y], axis=-1)
+
+
+def _resample_rows(x: FloatArray, y: FloatArray, n: int) -> tuple[FloatArray, FloatArray]:
+    """Resample K polylines given as ``(K, k)`` coordinates; returns ``(K, n)`` x and y.
+
+    Linear interpolation at arc length ``f total`` (``f`` = 0, 1/(n-1), ..., 1) between
+    the last point at or before it and the next, as ``np.interp`` does it (a point
+    exactly hit is taken as it is, so repeated points need no removing). Row k's
+    result does not depend on the other rows: the segment index is found by one
+    search over all rows and then checked exactly against the row's own arc lengths.
+    """
+    rows, k = x.shape
+    arc = np.empty((rows, k))
+    arc[:, 0] = 0.0
+    np.cumsum(np.hypot(np.diff(x, axis=1), np.diff(y, axis=1)), axis=1, out=arc[:, 1:])
+    total = arc[:, -1]
+    where = _fractions(n) * total[:, None]  # (rows, n)
+    last = k - 1
+    if rows == 1:  # exact: the last arc value <= where
+        j = np.searchsorted(arc[0], where[0], side="right")[None] - 1
+        np.maximum(j, 0, out=j)
+        base = 0
+    else:
+        # One search over all rows: shift row r by r * span (span > every row's length),
+        # then correct the index with the row's own values (the shift may round).
+        span = 2.0 * max(1.0, float(np.max(total)))
+        shift = np.arange(rows, dtype=float)[:, None] * span
+        base = np.arange(rows)[:, None] * k
+        found = np.searchsorted((arc + shift).ravel(), (where + shift).ravel(), side="right")
+        j = found.reshape(rows, n) - 1 - base
+        np.minimum(np.maximum(j, 0, out=j), last, out=j)
+        while True:  # the index of the last arc value <= where, exactly
+            up = (j < last) & (np.take(arc, base + np.minimum(j + 1, last)) <= where)
+            down = (j > 0) & (np.take(arc, base + j) > where)
+            if not (up.any() or down.any()):
+                break
+            j += up
+            j -= down
+    at = base + j
+    ahead = base + np.minimum(j + 1, last)
+    a0 = np.take(arc, at)
+    exact = (j == last) | (a0 == where)
+    width = np.take(arc, ahead) - a0
+    width[exact] = 1.0
+    offset = where - a0
+    out = []
+    for coord in (x, y):
+        v0 = np.take(coord, at)
+        value = np.take(coord, ahead) - v0
+        value /= width  # the slope
+        value *= offset
+        value += v0
+        value[exact] = v0[exact]
+        out.append(value)
+    # A polyline of no length: its first point, n times.
+    still = total <= 0.0
+    if still.any():
+        out[0][still] = x[still, :1]
+        out[1][still] = y[still, :1]
+    return out[0], out[1]
 
 
 @lru_cache(maxsize=64)
@@ -91,14 +149,25 @@ def path_length(xy: npt.ArrayLike) -> float:
 def canonical_shape(shape: FloatArray) -> FloatArray:
     """Centred and rotated so the first point lies on the -x axis (any fixed rule works:
     the alignment optimises over rotations, so J does not depend on the choice)."""
-    centred: FloatArray = shape - shape.mean(axis=0)
-    x0, y0 = centred[0]
-    if math.hypot(x0, y0) < 1e-12:
-        return centred
-    angle = math.pi - math.atan2(y0, x0)
-    c, s = math.cos(angle), math.sin(angle)
-    rotated: FloatArray = centred @ np.array([[c, s], [-s, c]])
-    return rotated
+    out: FloatArray = canonical_shapes(np.asarray(shape, dtype=float)[None])[0]
+    return out
+
+
+def canonical_shapes(shapes: FloatArray) -> FloatArray:
+    """:func:`canonical_shape` of ``(K, n, 2)`` shapes at once."""
+    x = shapes[:, :, 0] - shapes[:, :, 0].mean(axis=1, keepdims=True)
+    y = shapes[:, :, 1] - shapes[:, :, 1].mean(axis=1, keepdims=True)
+    x0, y0 = x[:, 0], y[:, 0]
+    angle = math.pi - np.arctan2(y0, x0)
+    c, s = np.cos(angle), np.sin(angle)
+    # A first point at the centre: no rotation defines it; keep the shape as it is.
+    centre = np.hypot(x0, y0) < 1e-12
+    c[centre], s[centre] = 1.0, 0.0
+    # Row vectors times [[c, s], [-s, c]]: x' = c x - s y, y' = s x + c y.
+    out = np.empty(shapes.shape)
+    out[:, :, 0] = c[:, None] * x - s[:, None] * y
+    out[:, :, 1] = s[:, None] * x + c[:, None] * y
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +178,7 @@ class ReferenceBank:
         names: directed path names, in the map's order (the state order of the filter).
         shapes: ``(U, n, 2)`` distinct canonical reference shapes.
         flat: ``(U, 2n)`` the same, flattened ``x0, y0, x1, y1, ...``.
+        x, y: ``(U, n)`` the same, one coordinate each (what matching reads).
         shape_of: ``(M,)`` index into ``shapes`` for each directed path.
         lengths_m: ``(M,)`` reference lengths.
     """
@@ -118,6 +188,8 @@ class ReferenceBank:
     flat: FloatArray
     shape_of: IntArray
     lengths_m: FloatArray
+    x: FloatArray
+    y: FloatArray
 
     @property
     def points(self) -> int:
@@ -127,12 +199,17 @@ class ReferenceBank:
     def build(cls, map_: Map, points: int) -> ReferenceBank:
         """Resample every directed path's reference geometry to ``points`` points."""
         names = tuple(map_.directed_paths)
-        canon = np.stack(
-            [canonical_shape(resample(map_.directed_paths[n].geometry, points)) for n in names]
-        )
-        return cls.from_shapes(
-            names, canon, np.array([map_.directed_paths[n].length_m for n in names])
-        )
+        geometries = [map_.directed_paths[n].geometry for n in names]
+        canon = np.empty((len(names), points, 2))
+        # Batched by the number of geometry points (a grid has a handful of kinds).
+        by_size: dict[int, list[int]] = {}
+        for i, geometry in enumerate(geometries):
+            by_size.setdefault(len(geometry), []).append(i)
+        for members in by_size.values():
+            stacked = np.array([geometries[i] for i in members], dtype=float)
+            canon[members] = canonical_shapes(resample_batch(stacked, points))
+        lengths = np.array([map_.directed_paths[n].length_m for n in names])
+        return cls.from_shapes(names, canon, lengths)
 
     @classmethod
     def build_single(
@@ -156,6 +233,8 @@ class ReferenceBank:
             flat=shapes.reshape(shapes.shape[0], -1),
             shape_of=np.asarray(inverse, dtype=np.intp).reshape(-1),
             lengths_m=np.asarray(lengths_m, dtype=float),
+            x=np.ascontiguousarray(shapes[:, :, 0]),
+            y=np.ascontiguousarray(shapes[:, :, 1]),
         )
 
 
@@ -179,35 +258,56 @@ def shape_costs(
 ) -> FloatArray:
     """Like :func:`match_costs`, per distinct shape of the bank (``(U,)``; expand with
     ``bank.shape_of``): the filter works on these and expands only what it must."""
-    points = np.asarray(xy, dtype=float).reshape(-1, 2)
-    if not np.isfinite(points).all():
-        return np.full(bank.shapes.shape[0], math.inf)
-    z = resample(points, bank.points)
-    zc = z - z.mean(axis=0)
-    zx, zy = zc[:, 0], zc[:, 1]
-    # Columns: the measured points, and the same rotated by +90 degrees, interleaved as
-    # the bank's flat rows, so one matrix product gives both sums for every reference:
-    # dot = sum(rx zx + ry zy), cross = sum(ry zx - rx zy) (rotation angle atan2(cross, dot)).
-    basis = np.empty((zc.size, 2))
-    basis[0::2, 0] = zx
-    basis[1::2, 0] = zy
-    basis[0::2, 1] = -zy
-    basis[1::2, 1] = zx
-    sums = bank.flat @ basis  # (U, 2): dot, cross
-    norm = np.hypot(sums[:, 0], sums[:, 1])  # the best proper rotation's inner product
-    energy = float(zc.ravel() @ zc.ravel())
-    if energy > _TINY:
-        # s R(theta) with s = clip(norm / energy) and (cos, sin) = sums / norm, as
-        # coefficients of the two basis columns; norm == 0 (no best rotation) gives 0.
-        coeff = (
-            sums * (np.clip(norm / energy, scale_min, scale_max) / np.maximum(norm, _TINY))[:, None]
-        )
-    else:  # a segment of no extent: nothing to rotate or scale
-        coeff = np.zeros_like(sums)
-    residual = bank.flat - coeff @ basis.T  # (U, 2n)
-    residual *= residual
-    distances = np.sqrt(residual[:, 0::2] + residual[:, 1::2])
-    costs: FloatArray = distances.sum(axis=1)
+    points = np.asarray(xy, dtype=float).reshape(1, -1, 2)
+    costs: FloatArray = shape_costs_batch(bank, points, scale_min, scale_max)[0]
+    return costs
+
+
+def shape_costs_batch(
+    bank: ReferenceBank, xy: npt.ArrayLike, scale_min: float = 0.95, scale_max: float = 1.05
+) -> FloatArray:
+    """:func:`shape_costs` of K segments of k points each at once: ``(K, k, 2)`` ▶ ``(K, U)``.
+
+    Every operation works along a segment's row (or its row against each reference),
+    so row k is bit for bit what the segment gives alone (:func:`shape_costs` is this
+    with K = 1). A row with a non-finite value costs ``inf`` against every shape.
+    """
+    points = np.asarray(xy, dtype=float)
+    finite = np.isfinite(points).all(axis=(1, 2))
+    if not finite.all():
+        points = np.where(finite[:, None, None], points, 0.0)
+    zx, zy = _resample_rows(
+        np.ascontiguousarray(points[:, :, 0]), np.ascontiguousarray(points[:, :, 1]), bank.points
+    )
+    zx -= zx.sum(axis=1, keepdims=True) / bank.points  # the mean, as np.mean computes it
+    zy -= zy.sum(axis=1, keepdims=True) / bank.points
+    # Per point and reference: the inner product and the cross product of the centred
+    # points; their sums give the best proper rotation, atan2(cross, dot).
+    mx, my = zx[:, None, :], zy[:, None, :]  # (K, 1, n) against the bank's (U, n)
+    dot = (bank.x * mx + bank.y * my).sum(axis=-1)  # (K, U)
+    cross = (bank.y * mx - bank.x * my).sum(axis=-1)
+    norm = np.hypot(dot, cross)  # the best proper rotation's inner product
+    energy = (zx * zx + zy * zy).sum(axis=-1)  # (K,)
+    extent = energy > _TINY
+    # s R(theta) with s = clip(norm / energy) and (cos, sin) = (dot, cross) / norm, as
+    # c0 = s cos, c1 = s sin; norm == 0 (no best rotation) and a segment of no extent
+    # (nothing to rotate or scale) give 0.
+    safe = np.where(extent, energy, 1.0)[:, None]
+    factor = np.minimum(np.maximum(norm / safe, scale_min), scale_max)  # the clipped scale
+    factor /= np.maximum(norm, _TINY)
+    factor *= extent[:, None]
+    c0 = (dot * factor)[:, :, None]
+    c1 = (cross * factor)[:, :, None]
+    # Residual of each reference point against the aligned measured point.
+    dx = bank.x - (c0 * mx - c1 * my)
+    dy = bank.y - (c0 * my + c1 * mx)
+    dx *= dx
+    dy *= dy
+    dx += dy
+    np.sqrt(dx, out=dx)
+    costs: FloatArray = dx.sum(axis=-1)
+    if not finite.all():
+        costs[~finite] = math.inf
     return costs
 
 

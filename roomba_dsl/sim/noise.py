@@ -32,14 +32,14 @@ segment (one pass of numpy per quantity), fast enough for Monte Carlo runs.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
 
-from roomba_dsl.localize.odometry import Pose, integrate_wheel_travel
+from roomba_dsl.localize.odometry import Pose, integrate_wheel_travel_batch
 from roomba_dsl.localize.profile import RobotProfile
 
 FloatArray = npt.NDArray[np.float64]
@@ -188,6 +188,100 @@ def _cached_course(
     return prepare_course(geometry, model, profile)
 
 
+def course_for(
+    geometry: Sequence[tuple[float, float]] | npt.ArrayLike | Course,
+    profile: RobotProfile,
+    model: NoiseModel = DEFAULT_NOISE,
+) -> Course:
+    """The :class:`Course` of a geometry: as given, cached for a ``DirectedPath.geometry``
+    tuple (a simulator drives the same paths over and over), else prepared.
+
+    Raises:
+        ValueError: the geometry has fewer than two distinct points.
+    """
+    if isinstance(geometry, Course):
+        return geometry
+    if isinstance(geometry, tuple):
+        return _cached_course(geometry, model, profile)
+    return prepare_course(geometry, model, profile)
+
+
+@dataclass(frozen=True, eq=False)
+class Tracks:
+    """:class:`Track` of K drives as ``(K,)`` arrays (Monte Carlo trials in lock step).
+
+    ``heading_rad`` is NaN where a track has no heading yet (its first segment).
+    """
+
+    x_m: FloatArray
+    y_m: FloatArray
+    phi_rad: FloatArray
+    t_s: FloatArray
+    heading_rad: FloatArray
+    left_residual: FloatArray
+    right_residual: FloatArray
+
+    @classmethod
+    def of(cls, tracks: Sequence[Track]) -> Tracks:
+        """The tracks as arrays, in order."""
+
+        def col(values: Iterable[float]) -> FloatArray:
+            return np.fromiter(values, dtype=float, count=len(tracks))
+
+        return cls(
+            x_m=col(t.pose.x_m for t in tracks),
+            y_m=col(t.pose.y_m for t in tracks),
+            phi_rad=col(t.pose.phi_rad for t in tracks),
+            t_s=col(t.t_s for t in tracks),
+            heading_rad=col(math.nan if t.heading_rad is None else t.heading_rad for t in tracks),
+            left_residual=col(t.left_residual for t in tracks),
+            right_residual=col(t.right_residual for t in tracks),
+        )
+
+    def track(self, k: int) -> Track:
+        """Track ``k`` as a :class:`Track`."""
+        heading = float(self.heading_rad[k])
+        return Track(
+            pose=Pose(float(self.x_m[k]), float(self.y_m[k]), float(self.phi_rad[k])),
+            t_s=float(self.t_s[k]),
+            heading_rad=None if math.isnan(heading) else heading,
+            left_residual=float(self.left_residual[k]),
+            right_residual=float(self.right_residual[k]),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class NoiseDraws:
+    """The random numbers of K drives of one :class:`Course`, one row per drive.
+
+    Drawn by :func:`draw_noise` from each drive's own generator, in one fixed order, so
+    a drive's numbers do not depend on which other drives share the batch.
+    """
+
+    normal: FloatArray
+    """(K, 2N + R + 1): per-wheel slip (2N), rotation slip (R), re-acquisition offset (1)."""
+    burst_at: npt.NDArray[np.intp]
+    """(K,) the step a slip burst hits, -1 for none."""
+    burst_normal: FloatArray
+    """(K,) the burst's standard normal draw (0 where there is none)."""
+
+    @classmethod
+    def empty(cls, course: Course, count: int) -> NoiseDraws:
+        """Room for ``count`` drives of ``course``, to fill with :func:`draw_noise`."""
+        width = 2 * course.ds.shape[0] + course.rot_at.shape[0] + 1
+        return cls(np.empty((count, width)), np.full(count, -1, np.intp), np.zeros(count))
+
+
+def draw_noise(
+    draws: NoiseDraws, row: int, course: Course, rng: np.random.Generator, model: NoiseModel
+) -> None:
+    """Fill row ``row`` of ``draws`` from ``rng``: the one order every drive draws in."""
+    rng.standard_normal(out=draws.normal[row])
+    if model.burst_p > 0 and rng.random() < model.burst_p:
+        draws.burst_at[row] = int(rng.integers(course.ds.shape[0]))
+        draws.burst_normal[row] = float(rng.standard_normal())
+
+
 def drive_segment(
     geometry: Sequence[tuple[float, float]] | npt.ArrayLike | Course,
     track: Track,
@@ -196,6 +290,9 @@ def drive_segment(
     model: NoiseModel = DEFAULT_NOISE,
 ) -> tuple[FloatArray, Track]:
     """Drive one directed path (from its departure crossroad) and return its odometry.
+
+    The single-drive form of :func:`drive_courses` (K = 1), so both give the same
+    numbers for the same generator.
 
     Args:
         geometry: the directed path's reference polyline ``(k, 2)`` in metres (a
@@ -212,31 +309,51 @@ def drive_segment(
     Raises:
         ValueError: the geometry has fewer than two distinct points.
     """
-    if isinstance(geometry, Course):
-        course = geometry
-    elif isinstance(geometry, tuple):
-        course = _cached_course(geometry, model, profile)
-    else:
-        course = prepare_course(geometry, model, profile)
+    course = course_for(geometry, profile, model)
+    draws = NoiseDraws.empty(course, 1)
+    draw_noise(draws, 0, course, rng, model)
+    samples, tracks = drive_courses(course, Tracks.of((track,)), draws, profile, model)
+    return samples[0], tracks.track(0)
+
+
+def drive_courses(
+    course: Course,
+    tracks: Tracks,
+    draws: NoiseDraws,
+    profile: RobotProfile,
+    model: NoiseModel = DEFAULT_NOISE,
+) -> tuple[FloatArray, Tracks]:
+    """Drive K robots along one course at once, each with its own track and draws.
+
+    Every operation works along a drive's row, so drive k is bit for bit what it gives
+    alone (:func:`drive_segment` is this with K = 1).
+
+    Returns:
+        ``(samples, tracks)``: ``(K, n, 4)`` rows of ``t, x, y, phi`` per drive (as
+        :func:`drive_segment`), and the tracks for the next segments.
+    """
     n = course.ds.shape[0]
     rotations = course.rot_at.shape[0]
-    first_turn = 0.0
-    if track.heading_rad is not None:
-        first_turn = float(_wrap(course.first_heading_rad - track.heading_rad))
-    normal = rng.standard_normal(2 * n + rotations + 1)
+    normal = draws.normal
+    count = normal.shape[0]
+    heading = tracks.heading_rad
+    known = ~np.isnan(heading)
+    first_turn = np.zeros(count)
+    if known.any():
+        first_turn[known] = _wrap(course.first_heading_rad - heading[known])
 
     # The line follower leaves the crossroad `offset` off the line and steers back.
-    offset = model.reacquire_heading_rad * float(normal[-1])
-    dth = course.dth - offset * course.decay_step
-    dth[0] += first_turn + offset
+    offset = model.reacquire_heading_rad * normal[:, -1]
+    dth = course.dth - offset[:, None] * course.decay_step
+    dth[:, 0] += first_turn + offset
 
     odo = profile.odometry
     half_base = 0.5 * odo.wheel_base_m
     # True wheel travel: row 0 right, row 1 left (the true wheel base turns the robot).
     turn = dth * (half_base * model.wheel_base_ratio)
-    wheels = np.empty((2, n))
-    np.add(course.ds, turn, out=wheels[0])
-    np.subtract(course.ds, turn, out=wheels[1])
+    wheels = np.empty((count, 2, n))
+    np.add(course.ds, turn, out=wheels[:, 0])
+    np.subtract(course.ds, turn, out=wheels[:, 1])
     # Encoders assume the nominal (mean) diameter: D_r = 2 E_d / (E_d + 1) D, D_l = 2 / (E_d + 1) D.
     e_d = model.wheel_diameter_ratio
     gain = np.array([[(e_d + 1.0) / (2.0 * e_d)], [(e_d + 1.0) / 2.0]]) * model.floor_scale
@@ -245,55 +362,69 @@ def drive_segment(
         spread = np.abs(wheels)
         spread *= model.slip_variance_m
         np.sqrt(spread, out=spread)
-        spread *= normal[: 2 * n].reshape(2, n)
+        spread *= normal[:, : 2 * n].reshape(count, 2, n)
         measured += spread
     if model.turn_slip_rad > 0:
         # Every spot rotation (the crossroad turn and the tape's corners) slips in
         # proportion to its size: a quarter turn by turn_slip_rad (one sigma).
-        slip = course.rot_weight * normal[2 * n : 2 * n + rotations]
-        slip[0] = abs(first_turn) / (0.5 * math.pi) * normal[2 * n]
+        slip = course.rot_weight * normal[:, 2 * n : 2 * n + rotations]
+        slip[:, 0] = np.abs(first_turn) / (0.5 * math.pi) * normal[:, 2 * n]
         slip *= model.turn_slip_rad * half_base
-        measured[0, course.rot_at] += slip
-        measured[1, course.rot_at] -= slip
+        measured[:, 0, course.rot_at] += slip
+        measured[:, 1, course.rot_at] -= slip
 
-    if model.burst_p > 0 and rng.random() < model.burst_p:
-        at = int(rng.integers(n))
-        slip = model.burst_rad * half_base * float(rng.standard_normal())
-        measured[0, at] += slip
-        measured[1, at] -= slip
+    burst = np.flatnonzero(draws.burst_at >= 0)
+    if burst.size:
+        at = draws.burst_at[burst]
+        slip_b = (model.burst_rad * half_base) * draws.burst_normal[burst]
+        measured[burst, 0, at] += slip_b
+        measured[burst, 1, at] -= slip_b
 
-    residual = (track.right_residual, track.left_residual)
+    right_res, left_res = tracks.right_residual, tracks.left_residual
     if model.quantize:
-        measured, residual = _quantize(measured, odo.distance_per_count_m, residual)
+        measured, (right_res, left_res) = _quantize(
+            measured, odo.distance_per_count_m, (right_res, left_res)
+        )
 
-    samples = np.empty((n + 1, 4))
-    samples[:, 1:] = integrate_wheel_travel(measured[1], measured[0], odo.wheel_base_m, track.pose)
-    samples[:, 0] = course.t_rel_s + track.t_s
-    samples[1:, 0] += abs(first_turn) * half_base / (profile.controller.turn_speed_mm_s / 1000.0)
-    end = samples[-1]
-    new_track = Track(
-        pose=Pose(float(end[1]), float(end[2]), float(end[3])),
-        t_s=float(end[0]),
-        heading_rad=course.last_heading_rad,
-        left_residual=residual[1],
-        right_residual=residual[0],
+    samples = np.empty((count, n + 1, 4))
+    samples[:, :, 1:] = integrate_wheel_travel_batch(
+        measured[:, 1], measured[:, 0], odo.wheel_base_m, tracks.x_m, tracks.y_m, tracks.phi_rad
     )
-    return samples, new_track
+    samples[:, :, 0] = course.t_rel_s + tracks.t_s[:, None]
+    samples[:, 1:, 0] += (
+        np.abs(first_turn) * half_base / (profile.controller.turn_speed_mm_s / 1000.0)
+    )[:, None]
+    end = samples[:, -1]
+    new_tracks = Tracks(
+        x_m=end[:, 1].copy(),
+        y_m=end[:, 2].copy(),
+        phi_rad=end[:, 3].copy(),
+        t_s=end[:, 0].copy(),
+        heading_rad=np.full(count, course.last_heading_rad),
+        left_residual=left_res,
+        right_residual=right_res,
+    )
+    return samples, new_tracks
 
 
 def _quantize(
-    travel: FloatArray, per_count: float, residual: tuple[float, float]
-) -> tuple[FloatArray, tuple[float, float]]:
-    """Whole encoder counts per step for each wheel (rows), carrying the fractions.
+    travel: FloatArray, per_count: float, residual: tuple[FloatArray, FloatArray]
+) -> tuple[FloatArray, tuple[FloatArray, FloatArray]]:
+    """Whole encoder counts per step for each wheel, carrying the fractions.
 
-    Returns the counted travel in metres and the fractions left over for the next drive.
+    Args:
+        travel: ``(K, 2, n)`` metres per step, wheel rows right then left.
+        residual: ``(K,)`` fractions carried in, right and left.
+    Returns:
+        The counted travel in metres and the fractions left over for the next drive.
     """
-    cumulative = np.cumsum(travel, axis=1)
+    cumulative = np.cumsum(travel, axis=-1)
     cumulative *= 1.0 / per_count
-    cumulative += np.array(residual)[:, None]
+    cumulative[:, 0] += residual[0][:, None]
+    cumulative[:, 1] += residual[1][:, None]
     counted = np.floor(cumulative)
     steps = counted.copy()
-    steps[:, 1:] -= counted[:, :-1]
+    steps[..., 1:] -= counted[..., :-1]
     steps *= per_count
-    left_over = cumulative[:, -1] - counted[:, -1]
-    return steps, (float(left_over[0]), float(left_over[1]))
+    left_over = cumulative[..., -1] - counted[..., -1]
+    return steps, (left_over[:, 0].copy(), left_over[:, 1].copy())

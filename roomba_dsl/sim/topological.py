@@ -11,6 +11,7 @@ the executor never decides on it.
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -18,8 +19,61 @@ import numpy as np
 from roomba_dsl.execute.robot import Segment, SegmentEnd
 from roomba_dsl.localize.odometry import Pose
 from roomba_dsl.localize.profile import RobotProfile
-from roomba_dsl.map.model import Action, Map, Turn
+from roomba_dsl.map.model import Action, Exit, Map, Turn
 from roomba_dsl.sim.noise import NoiseModel, Track, drive_segment
+
+
+class TurnModel:
+    """The turn a robot really takes at a crossroad: :meth:`Map.exits` (Table 1 over the
+    branches that exist), drawn with one uniform number from the robot's generator.
+
+    One per map, shared by every trial: it memoizes each (arriving path, action)'s
+    cumulative probabilities. The draw is the one ``rng.choice(len(exits), p=p)``
+    makes (``p`` normalised, its cumulative sum over its last entry, one
+    ``rng.random()``, the first index whose cumulative sum is above it), so the
+    generator moves on exactly as it would there.
+    """
+
+    def __init__(self, the_map: Map) -> None:
+        self._map = the_map
+        self._memo: dict[tuple[str, Action], tuple[tuple[Exit, ...], list[float]]] = {}
+
+    def draw(self, arrived: str, action: Action, rng: np.random.Generator) -> Exit:
+        """The exit really taken, drawn from ``rng``."""
+        key = (arrived, action)
+        entry = self._memo.get(key)
+        if entry is None:
+            exits = self._map.exits(arrived, action)
+            p = np.fromiter((e.p for e in exits), dtype=float, count=len(exits))
+            p = p / p.sum()
+            cdf = p.cumsum()
+            cdf /= cdf[-1]
+            entry = self._memo[key] = (exits, cdf.tolist())
+        exits, cdf = entry
+        return exits[bisect.bisect_right(cdf, rng.random())]
+
+    def perfect(self, arrived: str, action: Action) -> Exit:
+        """The commanded turn (no draw); where there is no such branch, the exit the map
+        makes most likely."""
+        exits = self._map.exits(arrived, action)
+        chosen = next((e for e in exits if e.turn is action.intended_turn), None)
+        return chosen if chosen is not None else max(exits, key=lambda e: e.p)
+
+
+def odometry_drift_m(the_map: Map, start: str, arrived: str, pose: Pose) -> float:
+    """How far the odometry's end ``pose`` is from the true end (``arrived``'s end).
+
+    The odometry starts at (0, 0) heading 0 where the start path ``start`` begins; the
+    map frame puts that at the path's first point, heading along its first segment.
+    """
+    first = the_map.directed_paths[start].geometry
+    (x0, y0), (x1, y1) = first[0], first[1]
+    angle = math.atan2(y1 - y0, x1 - x0)
+    c, s = math.cos(angle), math.sin(angle)
+    x = x0 + c * pose.x_m - s * pose.y_m
+    y = y0 + s * pose.x_m + c * pose.y_m
+    true_end = the_map.directed_paths[arrived].geometry[-1]
+    return math.dist((x, y), true_end)
 
 
 class TopologicalRobot:
@@ -32,6 +86,7 @@ class TopologicalRobot:
         profile: wheel base, encoder resolution, speeds.
         noise: the odometry noise model; :meth:`NoiseModel.noiseless` for perfect odometry.
         perfect_turns: take the commanded turn always (the paper's Sec. 5 tour).
+        turns: the map's :class:`TurnModel` (trials of one map share one).
     """
 
     def __init__(
@@ -43,8 +98,10 @@ class TopologicalRobot:
         noise: NoiseModel | None = None,
         *,
         perfect_turns: bool = False,
+        turns: TurnModel | None = None,
     ) -> None:
         self._map = the_map
+        self._turns = turns or TurnModel(the_map)
         self._rng = rng
         self._profile = profile
         self._noise = noise or NoiseModel()
@@ -79,36 +136,20 @@ class TopologicalRobot:
     def perform(self, action: Action) -> None:
         if self._arrived is None:
             raise RuntimeError("perform() before the robot reached a crossroad")
-        exits = self._map.exits(self._arrived, action)
         if self._perfect:
-            chosen = next((e for e in exits if e.turn is action.intended_turn), None)
-            if chosen is None:  # no such branch: the robot does what the map says happens
-                chosen = max(exits, key=lambda e: e.p)
+            chosen = self._turns.perfect(self._arrived, action)
         else:
-            p = np.fromiter((e.p for e in exits), dtype=float, count=len(exits))
-            chosen = exits[int(self._rng.choice(len(exits), p=p / p.sum()))]
+            chosen = self._turns.draw(self._arrived, action, self._rng)
         self._next = chosen.depart_on.name
         self._turn = chosen.turn
 
     @property
     def drift_m(self) -> float | None:
-        """How far the odometry's end is from the true end, in the map frame.
-
-        The odometry starts at (0, 0) heading 0 where the start path begins; the map
-        frame puts that at the path's first point, heading along its first segment.
-        None before the first drive.
-        """
+        """How far the odometry's end is from the true end, in the map frame
+        (:func:`odometry_drift_m`); None before the first drive."""
         if self._arrived is None:
             return None
-        first = self._map.directed_paths[self.true_start].geometry
-        (x0, y0), (x1, y1) = first[0], first[1]
-        angle = math.atan2(y1 - y0, x1 - x0)
-        pose = self._track.pose
-        c, s = math.cos(angle), math.sin(angle)
-        x = x0 + c * pose.x_m - s * pose.y_m
-        y = y0 + s * pose.x_m + c * pose.y_m
-        true_end = self._map.directed_paths[self._arrived].geometry[-1]
-        return math.dist((x, y), true_end)
+        return odometry_drift_m(self._map, self.true_start, self._arrived, self._track.pose)
 
     def kidnap(self, directed_path: str) -> None:
         """Pick the robot up and put it on ``directed_path`` (its odometry does not know)."""

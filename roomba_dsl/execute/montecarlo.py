@@ -1,0 +1,226 @@
+"""Monte Carlo dry-runs in lock step: many seeded trials of one mission at once.
+
+The sequential driver (:func:`roomba_dsl.execute.executor.execute` on a
+TopologicalRobot) pays a few dozen numpy calls per crossroad on arrays of a dozen
+numbers; that, not the arithmetic, is what a crossroad costs. Here the trials still
+running advance together, one crossroad per step:
+
+1. **drive**: the trials are grouped by the directed path they are driving; each draws
+   its noise from its own generator (:func:`roomba_dsl.sim.noise.draw_noise`), then
+   :func:`roomba_dsl.sim.noise.drive_courses` drives the whole group at once;
+2. **filter**: each group's segments are shape-matched at once
+   (:meth:`Localizer.measure_batch`), then :meth:`Localizer.advance_batch` predicts
+   every trial with its own action and corrects it;
+3. **decide**: per trial, :func:`roomba_dsl.execute.pilot.decide`, the one decision
+   function every driver uses;
+4. **turn**: per trial, :meth:`TurnModel.draw` from its own generator.
+
+Trial ``i`` draws from ``np.random.default_rng(seeds[i])`` in the order the
+TopologicalRobot does (start, then per crossroad the segment's noise and the turn), and
+every batched operation works along a trial's row, giving bit for bit what the trial
+gives alone; so trial ``i`` has the same :class:`RunResult` as ``DryRun.trial(seeds[i])``
+(tests/test_montecarlo.py checks it). The trials run in a rolling pool of ``slots``:
+when one ends, its slot takes the next seed, so the batch stays full until the last
+trials. Results keep no per-crossroad reports, as the sequential Monte Carlo did not.
+
+A Ctrl-C stops the run and returns the trials finished so far, up to the first one
+that did not finish (seeds in an unbroken run, as the summary reports them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from roomba_dsl.execute.executor import RunResult, _reached
+from roomba_dsl.execute.pilot import Belief, PilotState, decide, initial_state
+from roomba_dsl.localize.bayes import Measurements
+from roomba_dsl.localize.odometry import Pose
+from roomba_dsl.map.model import Action
+from roomba_dsl.sim.noise import NoiseDraws, Tracks, course_for, draw_noise, drive_courses
+from roomba_dsl.sim.topological import TurnModel, odometry_drift_m
+
+if TYPE_CHECKING:
+    from roomba_dsl.execute.dryrun import DryRun
+
+DEFAULT_SLOTS = 1024
+"""Trials in flight at once: enough that each step's numpy calls are shared by many
+trials, few enough that the step's arrays stay in cache."""
+
+
+class _Trial:
+    """One running trial's own state (mutable: the driver's inner loop updates it in
+    place at every crossroad; nothing outside this module sees it)."""
+
+    __slots__ = (
+        "believed",
+        "driving",
+        "index",
+        "last_action",
+        "reached",
+        "rng",
+        "start",
+        "state",
+        "true_paths",
+    )
+
+    def __init__(self, index: int, rng: np.random.Generator, start: str, state: PilotState) -> None:
+        self.index = index
+        self.rng = rng
+        self.start = start
+        self.state = state
+        self.driving = start
+        self.last_action: Action | None = None
+        self.true_paths: list[str] = []
+        self.believed: list[str] = []
+        self.reached: list[bool] = []
+
+
+def run_lockstep(
+    dry: DryRun,
+    seeds: Sequence[int],
+    *,
+    slots: int = DEFAULT_SLOTS,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[list[RunResult], bool]:
+    """Run one trial of ``dry`` per seed, in lock step.
+
+    Args:
+        seeds: one per trial; trial ``i`` is ``dry.trial(seeds[i])``.
+        slots: trials in flight at once.
+        progress: called with (trials finished, trials) after each step that
+            finished some.
+    Returns:
+        The results in seed order, and whether all ran: after a Ctrl-C, the results
+        of the trials finished before the first unfinished one.
+    """
+    total = len(seeds)
+    results: list[RunResult | None] = [None] * total
+    try:
+        _run(dry, seeds, results, max(1, min(slots, total)), progress)
+    except KeyboardInterrupt:
+        finished: list[RunResult] = []
+        for result in results:
+            if result is None:
+                break
+            finished.append(result)
+        return finished, False
+    return [r for r in results if r is not None], True
+
+
+def _run(
+    dry: DryRun,
+    seeds: Sequence[int],
+    results: list[RunResult | None],
+    slots: int,
+    progress: Callable[[int, int], None] | None,
+) -> None:
+    the_map, legs, localizer, config = dry.the_map, dry.legs, dry.localizer, dry.config
+    profile, noise, replan = dry.profile, dry.noise, dry.replan
+    turns = dry.turns or TurnModel(the_map)
+    names, crossroads = localizer.names, localizer.crossroads
+    paths = the_map.directed_paths
+    total = len(seeds)
+    first_belief = localizer.initial(dry.plan.start)
+    pilot_start = initial_state(legs, config, start_known=dry.plan.start is not None)
+
+    live: list[_Trial | None] = [None] * slots
+    beliefs = np.empty((slots, localizer.size))
+    # The odometry track of each slot (see noise.Track): pose, clock, heading, residuals.
+    x, y, phi, clock = (np.zeros(slots) for _ in range(4))
+    heading = np.full(slots, np.nan)
+    left_res, right_res = np.zeros(slots), np.zeros(slots)
+    queue = iter(range(total))
+    done = 0
+
+    def admit(slot: int) -> None:
+        index = next(queue, None)
+        if index is None:
+            live[slot] = None
+            return
+        rng = np.random.default_rng(seeds[index])
+        live[slot] = _Trial(index, rng, dry.true_start(rng), pilot_start)
+        beliefs[slot] = first_belief
+        x[slot] = y[slot] = phi[slot] = clock[slot] = 0.0
+        heading[slot] = np.nan
+        left_res[slot] = right_res[slot] = 0.0
+
+    for slot in range(slots):
+        admit(slot)
+    while True:
+        groups: dict[str, list[int]] = {}
+        for slot, trial in enumerate(live):
+            if trial is not None:
+                groups.setdefault(trial.driving, []).append(slot)
+        if not groups:
+            return
+        order: list[int] = []
+        parts: list[Measurements] = []
+        for path, members in groups.items():
+            course = course_for(paths[path].geometry, profile, noise)
+            draws = NoiseDraws.empty(course, len(members))
+            for row, slot in enumerate(members):
+                draw_noise(draws, row, course, live[slot].rng, noise)  # type: ignore[union-attr]
+            at = np.array(members)
+            tracks = Tracks(
+                x[at], y[at], phi[at], clock[at], heading[at], left_res[at], right_res[at]
+            )
+            samples, moved = drive_courses(course, tracks, draws, profile, noise)
+            x[at], y[at], phi[at], clock[at] = moved.x_m, moved.y_m, moved.phi_rad, moved.t_s
+            heading[at], left_res[at], right_res[at] = (
+                moved.heading_rad,
+                moved.left_residual,
+                moved.right_residual,
+            )
+            parts.append(localizer.measure_batch(samples[:, :, 1:3]))
+            order.extend(members)
+        rows = np.array(order)
+        actions = [live[slot].last_action for slot in order]  # type: ignore[union-attr]
+        estimates = localizer.advance_batch(beliefs[rows], actions, Measurements.concatenate(parts))
+        beliefs[rows] = estimates.log_belief
+        state_i, p_state, crossroad_i, p_crossroad = localizer.best_batch(estimates.log_belief)
+        finished_before = done
+        for slot, si, ps, ci, pc in zip(
+            order,
+            state_i.tolist(),
+            p_state.tolist(),
+            crossroad_i.tolist(),
+            p_crossroad.tolist(),
+            strict=True,
+        ):
+            trial = live[slot]
+            assert trial is not None
+            belief = Belief(names[si], ps, crossroads[ci], pc)
+            trial.state, decision = decide(trial.state, legs, belief, the_map, replan, config)
+            trial.believed.append(belief.path)
+            trial.true_paths.append(trial.driving)
+            if decision.leg_ends:
+                trial.reached.extend(_reached(legs, decision.leg_ends, trial.driving, the_map))
+            if decision.outcome is not None:
+                state = trial.state
+                pose = Pose(float(x[slot]), float(y[slot]), float(phi[slot]))
+                results[trial.index] = RunResult(
+                    outcome=decision.outcome,
+                    crossroads=state.crossroads,
+                    replans=state.replans,
+                    localize_steps=state.localize_steps,
+                    true_paths=tuple(trial.true_paths),
+                    believed_paths=tuple(trial.believed),
+                    legs_reached=tuple(trial.reached),
+                    drift_m=odometry_drift_m(the_map, trial.start, trial.driving, pose),
+                )
+                done += 1
+                admit(slot)
+                continue
+            action = decision.action
+            assert action is not None
+            if dry.perfect_turns:
+                chosen = turns.perfect(trial.driving, action)
+            else:
+                chosen = turns.draw(trial.driving, action, trial.rng)
+            trial.driving = chosen.depart_on.name
+            trial.last_action = action
+        if progress and done > finished_before:
+            progress(done, total)
