@@ -19,13 +19,12 @@ from roomba_dsl.localize.shape import path_length
 from roomba_dsl.map.model import Action, Map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.controller import EventKind
-from roomba_dsl.robot.link import Link
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.robot.oirobot import OIRobot, RobotEvent
 from roomba_dsl.sim.floor import Obstacle, WheelCommand
+from roomba_dsl.sim.lockstep import lockstep_robot
 from roomba_dsl.sim.scenario import Fault, FaultKind, Scenario
-from roomba_dsl.sim.truth import FloorTruth
-from roomba_dsl.sim.virtual_roomba import VirtualPort, VirtualRoomba, build_device
+from roomba_dsl.sim.virtual_roomba import VirtualPort, VirtualRoomba
 
 PROFILE = load_profile()
 BOUND_S = 120.0
@@ -52,17 +51,23 @@ def virtual(
     events: list[RobotEvent] | None = None,
     max_segment_s: float = BOUND_S,
 ) -> tuple[OIRobot, VirtualRoomba, RecordingPort]:
-    device = build_device(world, start, scenario or Scenario())
-    port = RecordingPort(device)
-    link = Link("virtual", mode=mode, opener=lambda url, timeout: port, clock=lambda: device.time_s)
-    robot = OIRobot(
-        link,
+    ports: list[RecordingPort] = []
+
+    def port(device: VirtualRoomba) -> RecordingPort:
+        ports.append(RecordingPort(device))
+        return ports[0]
+
+    robot, device = lockstep_robot(
+        world,
+        start,
         PROFILE,
+        scenario or Scenario(),
+        mode=mode,
+        port=port,
         on_event=events.append if events is not None else None,
         max_segment_s=max_segment_s,
-        truth=FloorTruth(world, lambda: device.state.pose),
     )
-    return robot, device, port
+    return robot, device, ports[0]
 
 
 def near(world: Map, device: VirtualRoomba, crossroad: str) -> float:
