@@ -7,18 +7,16 @@ import argparse
 import json
 import sys
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.cli.render import print_diagnostics
 from roomba_dsl.errors import Diagnostic, MissionError, Span, UsageError
-from roomba_dsl.execute.dryrun import DryRun
-from roomba_dsl.execute.executor import CrossroadReport, RunResult
-from roomba_dsl.execute.stats import Summary
-from roomba_dsl.execute.triplog import TripLogWriter
-from roomba_dsl.localize.profile import load_profile
-from roomba_dsl.mission.model import DRIVING_TASKS
-from roomba_dsl.sim.noise import NoiseModel
+
+if TYPE_CHECKING:
+    from roomba_dsl.execute.dryrun import DryRun
+    from roomba_dsl.execute.executor import CrossroadReport, RunResult
+    from roomba_dsl.execute.stats import Summary
+    from roomba_dsl.execute.triplog import TripLogWriter
 
 
 def register(top: Any, groups: dict[str, Any]) -> None:
@@ -56,6 +54,14 @@ def register(top: Any, groups: dict[str, Any]) -> None:
 
 
 def _dry_run(args: argparse.Namespace) -> int:
+    # Imported here: every other command starts faster without the planner, the
+    # filter and the simulator (networkx, lark and numpy are most of the start-up).
+    from roomba_dsl.cli.inputs import compile_mission_file
+    from roomba_dsl.execute.dryrun import DryRun
+    from roomba_dsl.localize.profile import load_profile
+    from roomba_dsl.mission.model import DRIVING_TASKS
+    from roomba_dsl.sim.noise import NoiseModel
+
     if args.trials < 1:
         raise UsageError(f"--trials {args.trials}: need at least 1")
     if args.seed < 0:
@@ -91,6 +97,8 @@ def _dry_run(args: argparse.Namespace) -> int:
 
 
 def _single(args: argparse.Namespace, run: DryRun) -> int:
+    from roomba_dsl.execute.triplog import TripLogWriter
+
     log = TripLogWriter(args.log) if args.log else None
     try:
         return _single_logged(args, run, log)

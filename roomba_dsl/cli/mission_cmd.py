@@ -14,7 +14,6 @@ import json
 import sys
 from typing import Any
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
 from roomba_dsl.errors import DiagnosticsError
 from roomba_dsl.mission.model import (
@@ -55,6 +54,9 @@ def register(top: Any, groups: dict[str, Any]) -> None:
 
 
 def _compile(args: argparse.Namespace) -> int:
+    # Imported here so other commands start without the planner (networkx) and lark.
+    from roomba_dsl.cli.inputs import compile_mission_file
+
     try:
         compiled = compile_mission_file(args.mission, args.map)
     except DiagnosticsError as exc:
