@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from roomba_dsl.localize.profile import load_profile
-from roomba_dsl.map.model import Action
+from roomba_dsl.map.model import Action, Map
 from roomba_dsl.robot.controller import (
     STOPPING_EVENTS,
     ControllerConfig,
@@ -22,6 +22,7 @@ from roomba_dsl.robot.controller import (
     Mode,
     StepResult,
     begin_action,
+    blind_crossroads,
     start,
     step,
     stop,
@@ -474,3 +475,14 @@ def test_commands_stay_in_range_and_a_stop_is_for_good(frames: list[tuple]) -> N
         state = result.state
         if state.mode is Mode.AT_CROSSROAD:
             state = begin_action(state, Action.BACK, CONFIG)
+
+
+def test_blind_crossroads_are_those_without_a_line_under_both_side_sensors(
+    paper_map: Map, warehouse_map: Map
+) -> None:
+    assert blind_crossroads(paper_map) == ()
+    reasons = {b.crossroad: b.reason for b in blind_crossroads(warehouse_map)}
+    assert {"ST", "W1", "W2", "PK", "CH"} <= {c for c, r in reasons.items() if "dead end" in r}
+    assert "bend" in reasons["B0"]
+    assert "(a2 or s1)" in reasons["A0"]  # from the stem (g2) it is seen
+    assert "A2" not in reasons and "A3" not in reasons  # 4-way crossings

@@ -14,7 +14,7 @@ import json
 import math
 import os
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -33,7 +33,7 @@ from roomba_dsl.localize.shape import path_length
 from roomba_dsl.map.load import load_map
 from roomba_dsl.map.model import Map
 from roomba_dsl.map.recording import write_recording
-from roomba_dsl.robot.controller import EventKind
+from roomba_dsl.robot.controller import BlindCrossroad, EventKind, blind_crossroads
 from roomba_dsl.robot.link import Link
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.robot.oirobot import OIRobot, RobotEvent, Truth
@@ -44,6 +44,8 @@ SIM_STALL_WALL_S = 1.0
 """With ``--sim``, a second of wall-clock silence is a stall (not 2 robot seconds, which
 at 50x is 40 ms: a virtual robot sharing a busy machine may pause that long)."""
 
+MAX_BLIND_SHOWN = 10
+"""Crossroads named in the warning about those the line follower cannot see."""
 SIM_SWITCH_INTERVAL_S = 0.0005
 """Thread hand-over interval while the virtual Roomba runs in this process."""
 
@@ -234,6 +236,7 @@ def _run(args: argparse.Namespace) -> int:
     if not args.json:
         print_diagnostics(compiled.warnings)
     world = compiled.the_map
+    _warn_blind(blind_crossroads(world), world.name)
     plan = compiled.plan
     profile = load_profile(args.profile)
     start = None
@@ -279,6 +282,26 @@ def _run(args: argparse.Namespace) -> int:
     if result.outcome is Outcome.INTERRUPTED:
         return 130
     return 0 if result.truly_succeeded else 1
+
+
+def _warn_blind(blind: Sequence[BlindCrossroad], map_name: str) -> None:
+    """Say which crossroads the line follower will not stop at (stderr)."""
+    if not blind:
+        return
+    print(
+        f"warning: the line follower does not stop at {len(blind)} crossroad"
+        f"{'s' if len(blind) > 1 else ''} of map {map_name} (see docs/robot.md):",
+        file=sys.stderr,
+    )
+    for item in blind[:MAX_BLIND_SHOWN]:
+        print(f"  {item.crossroad}: {item.reason}", file=sys.stderr)
+    if len(blind) > MAX_BLIND_SHOWN:
+        print(f"  ... and {len(blind) - MAX_BLIND_SHOWN} more", file=sys.stderr)
+    print(
+        "  hint: tape a short crossing bar at each dead end and a stub at each bend "
+        "and T-junction, so that both side sensors cross a line there",
+        file=sys.stderr,
+    )
 
 
 def _outcome_word(result: RunResult) -> str:
@@ -389,6 +412,8 @@ def _record(args: argparse.Namespace) -> int:
             )
         departs = world.directed_paths[args.path].departs
         start = f"{departs.crossroad}:{departs.branch.name}"
+        arrives = world.directed_paths[args.path].destination
+        _warn_blind([b for b in blind_crossroads(world) if b.crossroad == arrives], world.name)
     elif args.sim:
         raise UsageError("record --sim needs --map: the virtual floor is made from the map")
     directory = os.path.dirname(os.path.abspath(args.out))

@@ -61,7 +61,7 @@ from dataclasses import dataclass, replace
 from enum import Enum
 
 from roomba_dsl.localize.profile import RobotProfile
-from roomba_dsl.map.model import Action
+from roomba_dsl.map.model import Action, Map
 from roomba_dsl.robot.oi import BumpsWheelDrops, Frame, OIMode, encoder_delta
 
 
@@ -484,3 +484,53 @@ def _halt(s: ControllerState, kind: EventKind, detail: str) -> StepResult:
     return StepResult(
         replace(s, mode=Mode.STOPPED, obstacle=False), 0.0, 0.0, (Event(kind, detail),)
     )
+
+
+# -- what the line follower cannot see ---------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class BlindCrossroad:
+    """A crossroad of a map that this controller does not stop at, and why."""
+
+    crossroad: str
+    reason: str
+
+
+def blind_crossroads(world: Map) -> tuple[BlindCrossroad, ...]:
+    """The crossroads of ``world`` that the line follower drives through or past.
+
+    A crossroad is seen where both side sensors cross a line: a 4-way crossing, or a
+    T-junction met from its stem. A T-junction met along its bar has a line on one side
+    only (a corner, to the controller), a bend is a corner, a crossroad on a straight
+    line has nothing crossing it, and the end of a line cannot be told from a centred
+    robot (both front sensors off the tape).
+    """
+    out: list[BlindCrossroad] = []
+    for name in world.crossroads:
+        branches = {b.index for b in world.branches(name)}
+        if len(branches) == 1:
+            out.append(BlindCrossroad(name, "a dead end: the end of a line reads as a lost line"))
+        elif len(branches) == 2:
+            a, b = sorted(branches)
+            if b - a == 2:
+                out.append(BlindCrossroad(name, "on a straight line: nothing crosses it"))
+            else:
+                out.append(BlindCrossroad(name, "a bend: it reads as a corner of the tape"))
+        elif len(branches) == 3:
+            (missing,) = {0, 1, 2, 3} - branches
+            stem = (missing + 2) % 4
+            along_bar = [
+                world.reverse_of(dp.name)  # arrives through the branch this one leaves by
+                for dp in world.departing(name)
+                if dp.departs.branch.index != stem
+            ]
+            out.append(
+                BlindCrossroad(
+                    name,
+                    "a T-junction: arriving along its bar ("
+                    + " or ".join(sorted(along_bar))
+                    + "), it reads as a corner",
+                )
+            )
+    return tuple(out)
