@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from roomba_dsl.sim.floor import (
     Obstacle,
     Pose,
     WheelCommand,
+    crossroad_marks,
     start_pose,
 )
 
@@ -192,3 +194,25 @@ def test_the_paper_map_floor_has_tape_on_every_path(paper: Map) -> None:
         for x, y in dp.geometry:
             assert floor.tape_coverage(x, y) == 1.0
     assert floor.tape_coverage(1.0, 0.5) == 0.0
+
+
+def test_crossroads_without_four_branches_get_marks_so_both_sides_cross_a_line(
+    paper: Map, warehouse_map: Map
+) -> None:
+    assert crossroad_marks(paper, 0.2) == []  # every crossroad of the paper is a crossing
+    marks = crossroad_marks(warehouse_map, 0.2)
+    by_start: dict[tuple[float, float], set[tuple[float, float]]] = {}
+    for start, end in marks:
+        by_start.setdefault(start, set()).add(
+            (round(end[0] - start[0], 6), round(end[1] - start[1], 6))
+        )
+    north, south, west = (0.0, 0.2), (0.0, -0.2), (-0.2, 0.0)
+    assert by_start[warehouse_map.crossroads["ST"].position] == {north, south}  # a bar: dead end
+    assert by_start[warehouse_map.crossroads["B0"].position] == {north, west}  # bend S-E
+    assert by_start[warehouse_map.crossroads["A0"].position] == {south}  # T: W, E, N
+    assert warehouse_map.crossroads["A2"].position not in by_start  # 4-way
+    floor = Floor.from_map(warehouse_map, params=QUIET)
+    x, y = warehouse_map.crossroads["ST"].position
+    assert floor.tape_coverage(x, y + 0.13) == 1.0  # under a side sensor
+    bare = Floor.from_map(warehouse_map, params=replace(QUIET, mark_length_m=0.0))
+    assert bare.tape_coverage(x, y + 0.13) == 0.0

@@ -12,6 +12,10 @@ import math
 import numpy as np
 import pytest
 
+from roomba_dsl.cli.inputs import compile_mission_file
+from roomba_dsl.execute.dryrun import make_replanner
+from roomba_dsl.execute.executor import execute
+from roomba_dsl.execute.legs import legs_from_plan
 from roomba_dsl.execute.robot import SegmentEnd
 from roomba_dsl.localize.bayes import Localizer
 from roomba_dsl.localize.profile import load_profile
@@ -25,6 +29,7 @@ from roomba_dsl.sim.floor import Obstacle, WheelCommand
 from roomba_dsl.sim.lockstep import lockstep_robot
 from roomba_dsl.sim.scenario import Fault, FaultKind, Scenario
 from roomba_dsl.sim.virtual_roomba import VirtualPort, VirtualRoomba
+from tests.conftest import ROOT
 
 PROFILE = load_profile()
 BOUND_S = 120.0
@@ -241,3 +246,22 @@ def test_the_robot_protocol_is_used_in_order(paper_map: Map) -> None:
         robot.drive_to_crossroad()
         with pytest.raises(RuntimeError, match="perform"):
             robot.drive_to_crossroad()
+
+
+def test_the_warehouse_delivery_runs_on_a_floor_with_crossroad_marks(warehouse_map: Map) -> None:
+    """Dead ends, a bend and T-junctions: the marks make each one a crossing."""
+    compiled = compile_mission_file(str(ROOT / "examples" / "missions" / "deliver.mission"), None)
+    assert compiled.plan.start is not None
+    robot, _ = lockstep_robot(warehouse_map, compiled.plan.start, PROFILE, max_segment_s=BOUND_S)
+    with robot:
+        result = execute(
+            legs_from_plan(compiled.plan, warehouse_map),
+            warehouse_map,
+            robot,
+            Localizer.build(warehouse_map, PROFILE),
+            make_replanner(warehouse_map),
+            start=compiled.plan.start,
+        )
+    assert result.truly_succeeded, result.detail
+    assert result.localization_accuracy == 1.0
+    assert result.true_paths[4] == "m1" and result.true_paths[-1] == "s2"  # W1, then the store

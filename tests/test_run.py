@@ -200,7 +200,7 @@ def test_a_port_that_does_not_exist_is_a_clear_error(tmp_path: Path) -> None:
 def test_run_warns_about_crossroads_the_line_follower_cannot_see(tmp_path: Path) -> None:
     mission = str(ROOT / "examples" / "missions" / "deliver.mission")
     run = cli(["run", mission, "--port", str(tmp_path / "ttyUSB9")])
-    assert "does not stop at 11 crossroads of map warehouse" in run.err
+    assert "stops at 11 crossroads of map warehouse only if the floor is marked" in run.err
     assert "ST: a dead end" in run.err and "B0: a bend" in run.err
     assert "A0: a T-junction: arriving along its bar (a2 or s1)" in run.err
     paper = cli(
@@ -211,4 +211,4 @@ def test_run_warns_about_crossroads_the_line_follower_cannot_see(tmp_path: Path)
             str(tmp_path / "x"),
         ]
     )
-    assert "does not stop" not in paper.err
+    assert "only if the floor is marked" not in paper.err

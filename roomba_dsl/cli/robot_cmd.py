@@ -236,7 +236,8 @@ def _run(args: argparse.Namespace) -> int:
     if not args.json:
         print_diagnostics(compiled.warnings)
     world = compiled.the_map
-    _warn_blind(blind_crossroads(world), world.name)
+    if not args.json and not _sim_floor_marked(args, world):
+        _warn_blind(blind_crossroads(world), world.name)
     plan = compiled.plan
     profile = load_profile(args.profile)
     start = None
@@ -284,13 +285,25 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if result.truly_succeeded else 1
 
 
+def _sim_floor_marked(args: argparse.Namespace, world: Map) -> bool:
+    """True for --sim with the virtual floor's crossroad marks (the default)."""
+    if not args.sim:
+        return False
+    if not args.scenario:
+        return True
+    from roomba_dsl.sim.scenario import load_scenario
+
+    return load_scenario(args.scenario, world).floor.mark_length_m > 0
+
+
 def _warn_blind(blind: Sequence[BlindCrossroad], map_name: str) -> None:
-    """Say which crossroads the line follower will not stop at (stderr)."""
+    """Say which crossroads the line follower sees only on a marked floor (stderr)."""
     if not blind:
         return
     print(
-        f"warning: the line follower does not stop at {len(blind)} crossroad"
-        f"{'s' if len(blind) > 1 else ''} of map {map_name} (see docs/robot.md):",
+        f"warning: the line follower stops at {len(blind)} crossroad"
+        f"{'s' if len(blind) > 1 else ''} of map {map_name} only if the floor is marked "
+        "there (see docs/robot.md):",
         file=sys.stderr,
     )
     for item in blind[:MAX_BLIND_SHOWN]:
@@ -298,8 +311,9 @@ def _warn_blind(blind: Sequence[BlindCrossroad], map_name: str) -> None:
     if len(blind) > MAX_BLIND_SHOWN:
         print(f"  ... and {len(blind) - MAX_BLIND_SHOWN} more", file=sys.stderr)
     print(
-        "  hint: tape a short crossing bar at each dead end and a stub at each bend "
-        "and T-junction, so that both side sensors cross a line there",
+        "  hint: tape a short bar across each dead end and stubs at each bend and "
+        "T-junction, so that both side sensors cross a line there (the virtual floor "
+        "of --sim has them)",
         file=sys.stderr,
     )
 
@@ -413,7 +427,8 @@ def _record(args: argparse.Namespace) -> int:
         departs = world.directed_paths[args.path].departs
         start = f"{departs.crossroad}:{departs.branch.name}"
         arrives = world.directed_paths[args.path].destination
-        _warn_blind([b for b in blind_crossroads(world) if b.crossroad == arrives], world.name)
+        if not args.json and not _sim_floor_marked(args, world):
+            _warn_blind([b for b in blind_crossroads(world) if b.crossroad == arrives], world.name)
     elif args.sim:
         raise UsageError("record --sim needs --map: the virtual floor is made from the map")
     directory = os.path.dirname(os.path.abspath(args.out))

@@ -73,6 +73,9 @@ class FloorParams:
     """Random slip: sigma of a wheel's ground travel is slip_k_m * sqrt(travel / 1 m)."""
     light_range_m: float = 0.15
     light_threshold: int = 300
+    mark_length_m: float = 0.2
+    """Marks at crossroads with fewer than four branches (see :func:`crossroad_marks`);
+    0 lays none."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,8 +173,11 @@ class Floor:
     def from_map(
         cls, world: Map, obstacles: Iterable[Obstacle] = (), params: FloorParams = FloorParams()
     ) -> Floor:
-        """Tape along every path of ``world`` (its ``x1`` reference geometry)."""
+        """Tape along every path of ``world`` (its ``x1`` reference geometry), and the
+        crossroad marks of :func:`crossroad_marks` (``params.mark_length_m`` long)."""
         lines = [world.directed_paths[f"{name}1"].geometry for name in sorted(world.paths)]
+        if params.mark_length_m > 0:
+            lines.extend(crossroad_marks(world, params.mark_length_m))
         return cls.from_lines(lines, obstacles, params)
 
     def _index(self) -> dict[tuple[int, int], tuple[int, ...]]:
@@ -316,6 +322,27 @@ class Floor:
             light_bumper=bits,
             bumps=bumps,
         )
+
+
+def crossroad_marks(world: Map, length_m: float) -> list[tuple[Point, Point]]:
+    """Short stubs of tape that make every crossroad a crossing for the line follower.
+
+    The paper's controller sees a crossroad where both side sensors cross a line, which
+    a 4-way crossing always gives. At a dead end, a bend or a T-junction some arrival
+    has no line on one side (or none at all), so a stub ``length_m`` long is taped from
+    the crossroad's centre along each branch without a path that lies beside a branch
+    with one: a bar across a dead end, two stubs at a bend, one opposite a T's stem.
+    This is how a real floor is taped for it (docs/robot.md).
+    """
+    marks: list[tuple[Point, Point]] = []
+    for name, crossroad in world.crossroads.items():
+        have = {b.index for b in world.branches(name)}
+        beside = {(b + turn) % 4 for b in have for turn in (1, 3)}
+        for index in sorted(beside - have):
+            ux, uy = Branch(index).unit
+            x, y = crossroad.position
+            marks.append(((x, y), (x + ux * length_m, y + uy * length_m)))
+    return marks
 
 
 def _speed(speed_mm_s: float) -> int:
