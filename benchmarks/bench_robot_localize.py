@@ -83,7 +83,10 @@ def main() -> int:
             f"max {max(costs):.2f} m (gate {profile.localization.gate_m:g} m)"
         )
     print(f"all: {succeeded}/{total} runs succeeded")
-    print(f"command: .venv/bin/python benchmarks/bench_robot_localize.py --seeds {opts.seeds}")
+    named = "" if opts.missions == MISSIONS else " " + " ".join(opts.missions)
+    print(
+        f"command: .venv/bin/python benchmarks/bench_robot_localize.py --seeds {opts.seeds}{named}"
+    )
     return 0
 
 
