@@ -261,3 +261,22 @@ def test_follow_knocked_off_its_chain_gets_back_onto_it(paper_map: Map) -> None:
     # After the detour the rest of the chain is driven in order.
     tail = driven[driven.index("c1") :] if "c1" in driven else driven
     assert tail[:3] == ("c1", "f2", "b1")
+
+
+def test_localizing_never_drives_into_a_missing_branch(warehouse_map: Map) -> None:
+    from roomba_dsl.execute.dryrun import make_replanner
+    from roomba_dsl.execute.pilot import Belief, Leg, LegKind, PilotConfig, decide, initial_state
+    from roomba_dsl.mission.model import Goal
+
+    legs = (Leg(LegKind.GO, goal=Goal("W1")),)
+    config = PilotConfig()
+    replan = make_replanner(warehouse_map)
+    # Unsure, but most likely arriving at A1 from the packing spur (its stem): no straight.
+    unsure = Belief("r2", 0.5, "A1", 0.5)
+    _, decision = decide(initial_state(legs, config), legs, unsure, warehouse_map, replan, config)
+    assert decision.action is not None and decision.action is not Action.FORWARD
+    assert warehouse_map.depart_for("r2", decision.action.intended_turn) is not None
+    # Where straight on exists, localizing goes straight on.
+    unsure = Belief("a1", 0.5, "A1", 0.5)
+    _, decision = decide(initial_state(legs, config), legs, unsure, warehouse_map, replan, config)
+    assert decision.action is Action.FORWARD

@@ -217,6 +217,8 @@ def _log_crossroad(
     lost: bool,
 ) -> None:
     extra: dict[str, object] = {"crossroad": report.index}
+    if report.obstacles:
+        extra["obstacles"] = report.obstacles
     if report.true_path is not None:
         extra["true_path"] = report.true_path
     log.segment(action, samples, **extra)

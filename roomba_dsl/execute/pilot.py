@@ -19,7 +19,9 @@ Policy (closed loop), at each crossroad:
    step: localize, then take the shortest route to the goal).
 4. Otherwise the belief is not confident: localize. The policy is to go ``forward``
    (straight on is the most reliable action, so the next segment's shape is informative
-   and the transition model stays sharp). Each such step is a ``localize`` event.
+   and the transition model stays sharp), or where the believed crossroad has no
+   straight branch, the most reliable action that has a branch. Each such step is a
+   ``localize`` event.
    Measured against "follow the plan of the most likely path" (dry-run, 400 trials on
    maps/warehouse.yaml): 99.25% vs 99.0% success on the delivery, and 95% vs 84% for
    ``start unknown``, where acting on a wrong guess drives into dead ends.
@@ -292,11 +294,11 @@ def decide(
             if not steps:
                 # Already at the goal by the path belief, though the crossroad belief
                 # is not yet confident: go on localizing.
-                return _localize(state, belief, events, waits, leg_ends, config)
+                return _localize(state, belief, events, waits, leg_ends, config, the_map)
             step, rest = steps[0], steps[1:]
             state = replace(state, queue=rest, expect=step.depart_on)
             return state, Decision(step.action, None, tuple(waits), tuple(events), tuple(leg_ends))
-        return _localize(state, belief, events, waits, leg_ends, config)
+        return _localize(state, belief, events, waits, leg_ends, config, the_map)
     return state, Decision(None, Outcome.SUCCESS, tuple(waits), tuple(events), tuple(leg_ends))
 
 
@@ -330,9 +332,10 @@ def _follow(
     assert target is not None
     state = replace(state, missed=target, on_chain=False)
     if belief.p_path < config.confidence:
-        new_state, _ = _localize(state, belief, events, [], [], config)
+        new_state, decision = _localize(state, belief, events, [], [], config, the_map)
+        assert decision.action is not None
         # Keep the chain and the path to rejoin it: localizing does not give them up.
-        return replace(new_state, queue=queue), config.localize_action
+        return replace(new_state, queue=queue), decision.action
     origin = the_map.directed_paths[target].origin
     if the_map.directed_paths[belief.path].destination == origin:
         turn = the_map.turn(belief.path, target)
@@ -353,7 +356,9 @@ def _follow(
         return state, Action.for_turn(turn)
     detour = replan(belief.path, Goal(origin))
     if not detour:
-        return _localize(state, belief, events, [], [], config)[0], config.localize_action
+        new_state, decision = _localize(state, belief, events, [], [], config, the_map)
+        assert decision.action is not None
+        return new_state, decision.action
     events.append(
         Event(
             "replan",
@@ -376,8 +381,9 @@ def _localize(
     waits: list[float],
     leg_ends: list[int],
     config: PilotConfig,
+    the_map: Map,
 ) -> tuple[PilotState, Decision]:
-    action = config.localize_action
+    action = _localize_action(the_map, belief.path, config)
     events.append(
         Event(
             "localize",
@@ -387,6 +393,20 @@ def _localize(
     # The plan no longer applies from an unknown place; replan once confident.
     state = replace(state, queue=(), expect=None, localize_steps=state.localize_steps + 1)
     return state, Decision(action, None, tuple(waits), tuple(events), tuple(leg_ends))
+
+
+def _localize_action(the_map: Map, believed: str, config: PilotConfig) -> Action:
+    """The localizing action, or, where the believed crossroad has no branch for it
+    (straight on at a T met from its stem, a bend, a dead end), the most reliable
+    action that has one: driving into a missing branch only loses the line."""
+    preferred = (config.localize_action, Action.FORWARD, Action.RIGHT, Action.LEFT, Action.BACK)
+    table = the_map.reliability_at(the_map.directed_paths[believed].destination)
+    options = [a for a in preferred if the_map.depart_for(believed, a.intended_turn) is not None]
+    if not options:
+        return config.localize_action
+    if options[0] is config.localize_action:
+        return options[0]
+    return max(options, key=lambda a: table[a][a.intended_turn])
 
 
 def _count_via(state: PilotState, goal: Goal, belief: Belief, config: PilotConfig) -> PilotState:
