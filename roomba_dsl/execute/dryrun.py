@@ -17,7 +17,7 @@ import numpy as np
 from roomba_dsl.errors import PlanError, UsageError
 from roomba_dsl.execute.executor import CrossroadReport, RunResult, execute
 from roomba_dsl.execute.legs import legs_from_plan
-from roomba_dsl.execute.montecarlo import DEFAULT_SLOTS, run_lockstep
+from roomba_dsl.execute.montecarlo import DEFAULT_SLOTS, auto_workers, run_trials
 from roomba_dsl.execute.pilot import Leg, PilotConfig, Replanner
 from roomba_dsl.execute.stats import Summary, summarize
 from roomba_dsl.execute.triplog import TripLogWriter
@@ -141,6 +141,7 @@ class DryRun:
         seed: int,
         progress: Callable[[int, int], None] | None = None,
         *,
+        workers: int | None = None,
         slots: int = DEFAULT_SLOTS,
     ) -> tuple[Summary, bool]:
         """``count`` trials seeded ``seed, seed + 1, ...``, in lock step; stops early on
@@ -148,7 +149,10 @@ class DryRun:
 
         Args:
             progress: called with (trials finished, count) as trials finish.
-            slots: trials in flight at once (:func:`run_lockstep`).
+            workers: processes to split the trials over (None: :func:`auto_workers`,
+                two for large runs where two CPUs are free to use, else one). The
+                results do not depend on it.
+            slots: trials in flight at once per process (:func:`run_lockstep`).
         Returns:
             The summary of the trials run (after a Ctrl-C: those finished before the
             first unfinished one), and whether all ``count`` ran.
@@ -158,8 +162,10 @@ class DryRun:
         """
         if count < 1:
             raise UsageError(f"--trials {count}: need at least one trial")
-        results, complete = run_lockstep(
-            self, range(seed, seed + count), slots=slots, progress=progress
+        if workers is None:
+            workers = auto_workers(count, slots)
+        results, complete = run_trials(
+            self, range(seed, seed + count), workers=workers, slots=slots, progress=progress
         )
         if not results:
             raise KeyboardInterrupt

@@ -23,13 +23,22 @@ gives alone; so trial ``i`` has the same :class:`RunResult` as ``DryRun.trial(se
 when one ends, its slot takes the next seed, so the batch stays full until the last
 trials. Results keep no per-crossroad reports, as the sequential Monte Carlo did not.
 
+:func:`run_trials` can also split the seeds into blocks over worker processes (forked,
+so the prepared DryRun is inherited, not pickled); the blocks are merged in seed
+order, so the results do not depend on how many workers ran them.
+
 A Ctrl-C stops the run and returns the trials finished so far, up to the first one
 that did not finish (seeds in an unbroken run, as the summary reports them).
 """
 
 from __future__ import annotations
 
+import math
+import multiprocessing
+import os
+import signal
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, wait
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -47,7 +56,13 @@ if TYPE_CHECKING:
 
 DEFAULT_SLOTS = 1024
 """Trials in flight at once: enough that each step's numpy calls are shared by many
-trials, few enough that the step's arrays stay in cache."""
+trials (measured: 256 to 4,096 all give about the same speed on the paper map)."""
+MAX_AUTO_WORKERS = 2
+"""Worker processes when the caller leaves it to :func:`auto_workers`: the issue's
+target machine has two cores, and a Monte Carlo run should leave a bigger one usable."""
+BLOCKS_PER_WORKER = 4
+"""Blocks of seeds per worker: progress is reported per block, and a block's last
+steps run with few trials in flight, so a handful per worker balances the two."""
 
 
 class _Trial:
@@ -76,6 +91,91 @@ class _Trial:
         self.true_paths: list[str] = []
         self.believed: list[str] = []
         self.reached: list[bool] = []
+
+
+def auto_workers(trials: int, slots: int = DEFAULT_SLOTS) -> int:
+    """How many worker processes :func:`run_trials` should use for ``trials`` trials:
+    one (in-process) unless every worker gets at least ``slots`` trials, the platform
+    can fork, and the process may use more than one CPU."""
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        cpus = os.cpu_count() or 1
+    return max(1, min(MAX_AUTO_WORKERS, cpus, trials // max(1, slots)))
+
+
+def run_trials(
+    dry: DryRun,
+    seeds: Sequence[int],
+    *,
+    workers: int = 1,
+    slots: int = DEFAULT_SLOTS,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[list[RunResult], bool]:
+    """:func:`run_lockstep` in this process (``workers`` 1), or over ``workers`` forked
+    processes, each running blocks of consecutive seeds in lock step.
+
+    The results are the same either way (each trial depends only on its seed). With
+    workers, ``progress`` is called as blocks finish, and a Ctrl-C keeps the blocks
+    finished before the first unfinished one (workers ignore it; the blocks they
+    were running are dropped).
+    """
+    seeds = list(seeds)
+    if workers <= 1 or len(seeds) < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        return run_lockstep(dry, seeds, slots=slots, progress=progress)
+    size = max(1, math.ceil(len(seeds) / (workers * BLOCKS_PER_WORKER)))
+    blocks = [seeds[i : i + size] for i in range(0, len(seeds), size)]
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("fork"),
+        initializer=_start_worker,
+        initargs=(dry, slots),
+    )
+    outputs: dict[int, tuple[list[RunResult], bool]] = {}
+    complete = True
+    try:
+        futures: dict[Future[tuple[list[RunResult], bool]], int] = {
+            pool.submit(_run_block, block): b for b, block in enumerate(blocks)
+        }
+        pending = set(futures)
+        done = 0
+        while pending:
+            finished, pending = wait(pending, return_when="FIRST_COMPLETED")
+            for future in finished:
+                outputs[futures[future]] = future.result()
+                done += len(outputs[futures[future]][0])
+            if progress:
+                progress(done, len(seeds))
+    except KeyboardInterrupt:
+        complete = False
+    finally:
+        pool.shutdown(wait=complete, cancel_futures=True)
+    results: list[RunResult] = []
+    for b in range(len(blocks)):
+        if b not in outputs:
+            return results, False
+        block_results, block_complete = outputs[b]
+        results.extend(block_results)
+        if not block_complete:
+            return results, False
+    return results, complete
+
+
+_WORKER: list[tuple[DryRun, int]] = []
+"""In a worker process only: the DryRun it inherited and its slot count."""
+
+
+def _start_worker(dry: DryRun, slots: int) -> None:
+    # Ctrl-C is the parent's to handle: it drops the blocks still running.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER.append((dry, slots))
+
+
+def _run_block(seeds: list[int]) -> tuple[list[RunResult], bool]:
+    dry, slots = _WORKER[0]
+    return run_lockstep(dry, seeds, slots=slots)
 
 
 def run_lockstep(

@@ -105,19 +105,19 @@ def integrate_wheel_travel_batch(
     np.cumsum(right - left, axis=1, out=phi[:, 1:])
     phi *= 1.0 / wheel_base_m
     phi += np.asarray(phi0_rad, dtype=float)[:, None]
-    # eq. 2-4: v T = (ds_r + ds_l) / 2 along the heading *before* the step (Euler),
-    # as one complex cumulative sum per row: x + i y.
-    step = np.exp(1j * phi[:, :-1])
-    step *= (right + left) * 0.5
+    # eq. 2-4: v T = (ds_r + ds_l) / 2 along the heading *before* the step (Euler).
+    travel = right + left
+    travel *= 0.5
+    before = np.ascontiguousarray(phi[:, :-1])
     x0 = np.asarray(x0_m, dtype=float)
     y0 = np.asarray(y0_m, dtype=float)
     out[:, 0, 0] = x0
     out[:, 0, 1] = y0
-    moved = np.cumsum(step, axis=1)
-    out[:, 1:, 0] = moved.real
-    out[:, 1:, 1] = moved.imag
-    out[:, 1:, 0] += x0[:, None]
-    out[:, 1:, 1] += y0[:, None]
+    for axis, trig, origin in ((0, np.cos, x0), (1, np.sin, y0)):
+        moved = trig(before)
+        moved *= travel
+        np.cumsum(moved, axis=1, out=out[:, 1:, axis])
+        out[:, 1:, axis] += origin[:, None]
     out[:, :, 2] = phi
     return out
 

@@ -85,7 +85,13 @@ def _resample_rows(x: FloatArray, y: FloatArray, n: int) -> tuple[FloatArray, Fl
     rows, k = x.shape
     arc = np.empty((rows, k))
     arc[:, 0] = 0.0
-    np.cumsum(np.hypot(np.diff(x, axis=1), np.diff(y, axis=1)), axis=1, out=arc[:, 1:])
+    step = np.diff(x, axis=1)
+    step *= step
+    rise = np.diff(y, axis=1)
+    rise *= rise
+    step += rise
+    np.sqrt(step, out=step)  # as np.hypot, several times faster (metres: no overflow)
+    np.cumsum(step, axis=1, out=arc[:, 1:])
     total = arc[:, -1]
     where = _fractions(n) * total[:, None]  # (rows, n)
     last = k - 1
@@ -273,19 +279,21 @@ def shape_costs_batch(
     with K = 1). A row with a non-finite value costs ``inf`` against every shape.
     """
     points = np.asarray(xy, dtype=float)
-    finite = np.isfinite(points).all(axis=(1, 2))
+    x = np.ascontiguousarray(points[:, :, 0])
+    y = np.ascontiguousarray(points[:, :, 1])
+    finite = np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1)
     if not finite.all():
-        points = np.where(finite[:, None, None], points, 0.0)
-    zx, zy = _resample_rows(
-        np.ascontiguousarray(points[:, :, 0]), np.ascontiguousarray(points[:, :, 1]), bank.points
-    )
+        x[~finite] = 0.0
+        y[~finite] = 0.0
+    zx, zy = _resample_rows(x, y, bank.points)
     zx -= zx.sum(axis=1, keepdims=True) / bank.points  # the mean, as np.mean computes it
     zy -= zy.sum(axis=1, keepdims=True) / bank.points
-    # Per point and reference: the inner product and the cross product of the centred
-    # points; their sums give the best proper rotation, atan2(cross, dot).
-    mx, my = zx[:, None, :], zy[:, None, :]  # (K, 1, n) against the bank's (U, n)
-    dot = (bank.x * mx + bank.y * my).sum(axis=-1)  # (K, U)
-    cross = (bank.y * mx - bank.x * my).sum(axis=-1)
+    # The sums over the points of the inner and cross products of the centred points
+    # with each reference give the best proper rotation, atan2(cross, dot).
+    dot = np.einsum("kn,un->ku", zx, bank.x)
+    dot += np.einsum("kn,un->ku", zy, bank.y)
+    cross = np.einsum("kn,un->ku", zx, bank.y)
+    cross -= np.einsum("kn,un->ku", zy, bank.x)
     norm = np.hypot(dot, cross)  # the best proper rotation's inner product
     energy = (zx * zx + zy * zy).sum(axis=-1)  # (K,)
     extent = energy > _TINY
@@ -296,19 +304,48 @@ def shape_costs_batch(
     factor = np.minimum(np.maximum(norm / safe, scale_min), scale_max)  # the clipped scale
     factor /= np.maximum(norm, _TINY)
     factor *= extent[:, None]
-    c0 = (dot * factor)[:, :, None]
-    c1 = (cross * factor)[:, :, None]
-    # Residual of each reference point against the aligned measured point.
-    dx = bank.x - (c0 * mx - c1 * my)
-    dy = bank.y - (c0 * my + c1 * mx)
+    c0 = dot * factor
+    c1 = cross * factor
+    count, shapes = c0.shape
+    costs: FloatArray
+    if count >= shapes:  # many segments, few shapes: one shape against all segments at once
+        costs = np.empty((count, shapes))
+        for u in range(shapes):
+            costs[:, u] = _residual_sums(
+                bank.x[u], bank.y[u], c0[:, u : u + 1], c1[:, u : u + 1], zx, zy
+            )
+    else:  # one segment (or a few) against many shapes: all at once
+        costs = _residual_sums(
+            bank.x, bank.y, c0[:, :, None], c1[:, :, None], zx[:, None, :], zy[:, None, :]
+        )
+    if not finite.all():
+        costs[~finite] = math.inf
+    return costs
+
+
+def _residual_sums(
+    rx: FloatArray, ry: FloatArray, c0: FloatArray, c1: FloatArray, zx: FloatArray, zy: FloatArray
+) -> FloatArray:
+    """J: the sum over the points of ``|r - (c0 + i c1)(zx + i zy)|``, broadcast.
+
+    The same operations in the same order whatever the broadcast shapes (and the sum
+    runs along the points, the last axis), so both of its callers' layouts give the
+    same numbers bit for bit.
+    """
+    dx = c0 * zx
+    t = c1 * zy
+    dx -= t
+    np.subtract(rx, dx, out=dx)
+    dy = c0 * zy
+    np.multiply(c1, zx, out=t)
+    dy += t
+    np.subtract(ry, dy, out=dy)
     dx *= dx
     dy *= dy
     dx += dy
     np.sqrt(dx, out=dx)
-    costs: FloatArray = dx.sum(axis=-1)
-    if not finite.all():
-        costs[~finite] = math.inf
-    return costs
+    sums: FloatArray = dx.sum(axis=-1)
+    return sums
 
 
 def log_likelihoods(costs: FloatArray, tau_m: float, gate_m: float) -> FloatArray:
