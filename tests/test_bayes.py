@@ -10,7 +10,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from roomba_dsl.localize.bayes import Localizer, correct, entropy_fraction, normalize, predict
+from roomba_dsl.localize.bayes import (
+    Localizer,
+    Measurements,
+    correct,
+    correct_rows,
+    entropy_fraction,
+    normalize,
+    predict,
+)
 from roomba_dsl.localize.profile import load_profile, profile_from_values
 from roomba_dsl.localize.synthetic import actions_for_route, drive_route, kidnap_track
 from roomba_dsl.map.generate import generate_grid
@@ -284,3 +292,122 @@ def test_kidnap_probability_is_what_lets_it_recover(paper_map: Map) -> None:
             log_b = loc.update(log_b, seg.action, seg.samples).log_belief
         p_true[name] = float(loc.probabilities(log_b)[loc.index["d1"]])
     assert p_true["normal"] > 0.5 > p_true["stubborn"]
+
+
+# -- batched forms (Monte Carlo trials in lock step) --------------------------------------
+
+
+def _naive_transitions(
+    map_: Map, names: tuple[str, ...], action: Action
+) -> set[tuple[int, int, float]]:
+    """(dst, src, p) of every transition, path by path from Map.exits."""
+    index = {name: i for i, name in enumerate(names)}
+    return {
+        (index[ex.depart_on.name], i, ex.p)
+        for i, name in enumerate(names)
+        for ex in map_.exits(name, action)
+        if ex.p > 0.0
+    }
+
+
+@pytest.mark.parametrize("which", ["paper", "warehouse", "grid"])
+def test_transition_tables_are_what_map_exits_says_path_by_path(
+    which: str, paper_map: Map, warehouse_map: Map
+) -> None:
+    # The build asks the map once per kind of crossroad and carries the answer by
+    # branch; the warehouse has a crossroad with its own reliability table.
+    map_ = {"paper": paper_map, "warehouse": warehouse_map}.get(which) or _grid(5, 7, 3)
+    loc = Localizer.build(map_, PROFILE)
+    for action in ACTIONS:
+        table = loc.transitions[action]
+        built = {
+            (q, int(table.src[q, w]), float(table.prob[q, w]))
+            for q in range(loc.size)
+            for w in range(table.src.shape[1])
+            if table.prob[q, w] > 0.0
+        }
+        assert built == _naive_transitions(map_, loc.names, action)
+        for q in range(loc.size):  # sources in state order within a row, padding after
+            real = table.prob[q] > 0.0
+            assert list(table.src[q][real]) == sorted(table.src[q][real])
+            assert not (np.diff(real.astype(int)) > 0).any()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    shape=st.sampled_from([(1, 2), (2, 2), (2, 3), (3, 4)]),
+    seed=st.integers(0, 5),
+    kidnap_p=st.sampled_from([0.0, 0.02, 0.3]),
+    data=st.data(),
+)
+def test_batched_predict_and_correct_give_normalised_finite_rows_each_as_alone(
+    shape: tuple[int, int], seed: int, kidnap_p: float, data: st.DataObject
+) -> None:
+    map_ = _grid(*shape, seed)
+    loc = Localizer.build(map_, profile_from_values("k", {"localization": {"kidnap_p": kidnap_p}}))
+    rows = data.draw(st.integers(1, 6))
+    rng = np.random.default_rng(seed)
+    beliefs = np.empty((rows, loc.size))
+    for k in range(rows):  # normalised beliefs, some with impossible states
+        raw = rng.normal(0, 20, loc.size)
+        raw[rng.random(loc.size) < 0.3] = -math.inf
+        raw[rng.integers(loc.size)] = 0.0
+        beliefs[k] = normalize(raw)[0]
+    actions = data.draw(st.lists(st.sampled_from(ACTIONS), min_size=rows, max_size=rows))
+    log_lik = rng.uniform(-2000.0, 0.0, (rows, loc.size))
+    log_lik[rng.random((rows, loc.size)) < 0.2] = -math.inf
+    priors = loc.predict_batch(beliefs, actions)
+    posteriors, evidence, _ = correct_rows(priors, log_lik)
+    assert not np.isnan(priors).any() and not np.isnan(posteriors).any()
+    np.testing.assert_allclose(np.exp(priors).sum(axis=1), 1.0, rtol=1e-9)
+    np.testing.assert_allclose(np.exp(posteriors).sum(axis=1), 1.0, rtol=1e-9)
+    assert np.isfinite(posteriors.max(axis=1)).all()
+    for k in range(rows):
+        alone = loc.predict(beliefs[k], actions[k])
+        np.testing.assert_array_equal(priors[k], alone)
+        posterior, ev, _ = correct(alone, log_lik[k])
+        np.testing.assert_array_equal(posteriors[k], posterior)
+        assert evidence[k] == ev or (math.isinf(ev) and evidence[k] == ev)
+
+
+def test_a_batch_of_filter_steps_is_each_step_alone(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    route = ("d1", "c1", "f2", "b1", "e1", "b2", "c2")
+    actions = actions_for_route(paper_map, route)
+    trips = [
+        drive_route(paper_map, route, actions, np.random.default_rng(s), PROFILE)[0]
+        for s in range(6)
+    ]
+    beliefs = np.tile(loc.uniform(), (len(trips), 1))
+    singles = [loc.uniform() for _ in trips]
+    for step, action in enumerate(actions):
+        # Segments of one step have different sample counts: measured apart, joined.
+        parts = [loc.measure_batch(t.segments[step].samples[None, :, 1:3]) for t in trips]
+        moved = (
+            [action if k % 2 == 0 else None for k in range(len(trips))]
+            if step
+            else [None] * len(trips)
+        )
+        batch = loc.advance_batch(beliefs, moved, Measurements.concatenate(parts))
+        for k, trip in enumerate(trips):
+            alone = loc.update(singles[k], moved[k], trip.segments[step].samples)
+            np.testing.assert_array_equal(batch.log_belief[k], alone.log_belief)
+            assert batch.row(k).lost == alone.lost and batch.row(k).unmatched == alone.unmatched
+            singles[k] = alone.log_belief
+        beliefs = batch.log_belief
+        state, p_state, crossroad, p_crossroad = loc.best_batch(beliefs)
+        for k in range(len(trips)):
+            assert loc.top(beliefs[k], 1) == ((loc.names[state[k]], float(p_state[k])),)
+            assert loc.top_crossroads(beliefs[k], 1) == (
+                (loc.crossroads[crossroad[k]], float(p_crossroad[k])),
+            )
+
+
+def test_ties_go_to_map_order(paper_map: Map) -> None:
+    loc = Localizer.build(paper_map, PROFILE)
+    assert [name for name, _ in loc.top(loc.uniform(), 3)] == list(loc.names[:3])
+    two = np.full(loc.size, -math.inf)
+    two[[7, 2]] = math.log(0.5)
+    assert [name for name, _ in loc.top(two, 1)] == [loc.names[2]]
+    state, _, _, _ = loc.best_batch(np.stack([loc.uniform(), two]))
+    assert list(state) == [0, 2]

@@ -13,7 +13,18 @@ from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.localize.shape import path_length
 from roomba_dsl.localize.synthetic import actions_for_route, drive_route
 from roomba_dsl.map.model import Map
-from roomba_dsl.sim.noise import DEFAULT_NOISE, NoiseModel, Track, drive_segment, prepare_course
+from roomba_dsl.sim.noise import (
+    DEFAULT_NOISE,
+    NoiseDraws,
+    NoiseModel,
+    Track,
+    Tracks,
+    course_for,
+    draw_noise,
+    drive_courses,
+    drive_segment,
+    prepare_course,
+)
 
 PROFILE = load_profile()
 TOUR = ("a1", "e2", "b2", "f2", "c2", "d2")  # six "forward" actions: every path once (paper Sec. 5)
@@ -135,3 +146,33 @@ def test_default_tour_drift_is_the_papers_figure(paper_map: Map) -> None:
         assert trip.truth == TOUR
         drifts.append(math.hypot(track.pose.x_m, track.pose.y_m))
     assert 0.5 < float(np.mean(drifts)) < 0.7
+
+
+@pytest.mark.parametrize("path", ["c1", "b1", "f2", "e1"])
+def test_a_batch_of_drives_is_each_drive_alone(paper_map: Map, path: str) -> None:
+    # Monte Carlo drives many trials of one path at once; each row must be bit for bit
+    # the trial's own drive (its own track, its own generator, bursts included).
+    model = replace(DEFAULT_NOISE, burst_p=0.5)
+    course = course_for(paper_map.directed_paths[path].geometry, PROFILE, model)
+    state = np.random.default_rng(9)
+    tracks = [
+        Track(
+            Pose(*state.uniform(-3, 3, 2), float(state.uniform(-7, 7))),
+            t_s=float(state.uniform(0, 50)),
+            heading_rad=None if k % 3 == 0 else float(state.uniform(-4, 4)),
+            left_residual=float(state.random()),
+            right_residual=float(state.random()),
+        )
+        for k in range(11)
+    ]
+    draws = NoiseDraws.empty(course, len(tracks))
+    for k in range(len(tracks)):
+        draw_noise(draws, k, course, np.random.default_rng(100 + k), model)
+    assert (draws.burst_at >= 0).any() and (draws.burst_at < 0).any()
+    samples, after = drive_courses(course, Tracks.of(tracks), draws, PROFILE, model)
+    for k, track in enumerate(tracks):
+        alone, next_track = drive_segment(
+            course, track, np.random.default_rng(100 + k), PROFILE, model
+        )
+        np.testing.assert_array_equal(samples[k], alone)
+        assert after.track(k) == next_track

@@ -16,6 +16,7 @@ from roomba_dsl.localize.odometry import (
     count_deltas,
     integrate_wheel_speeds,
     integrate_wheel_travel,
+    integrate_wheel_travel_batch,
     samples_from_counts,
 )
 from roomba_dsl.localize.profile import load_profile
@@ -99,3 +100,14 @@ def test_odometer_steps_agree_with_the_batch() -> None:
     np.testing.assert_allclose(
         [odo.pose.x_m, odo.pose.y_m, odo.pose.phi_rad], batch[-1, 1:], atol=1e-9
     )
+
+
+def test_a_batch_of_drives_integrates_each_drive_alone() -> None:
+    rng = np.random.default_rng(3)
+    left, right = rng.uniform(-0.01, 0.03, (2, 7, 40))
+    x0, y0, phi0 = rng.uniform(-5, 5, (3, 7))
+    batch = integrate_wheel_travel_batch(left, right, 0.235, x0, y0, phi0)
+    assert batch.shape == (7, 41, 3)
+    for k in range(7):
+        alone = integrate_wheel_travel(left[k], right[k], 0.235, Pose(x0[k], y0[k], phi0[k]))
+        np.testing.assert_array_equal(batch[k], alone)

@@ -15,6 +15,9 @@ from roomba_dsl.localize.shape import (
     match_costs,
     path_length,
     resample,
+    resample_batch,
+    shape_costs,
+    shape_costs_batch,
 )
 from roomba_dsl.map.generate import generate_grid
 from roomba_dsl.map.load import map_from_document
@@ -137,3 +140,59 @@ def test_likelihood_floor_bounds_the_evidence() -> None:
     assert np.isfinite(log_l).all()
     assert log_l[2] == log_l[3] == pytest.approx(-20.0)
     assert log_l[0] > log_l[1] > log_l[2]
+
+
+def _segments(the_map: Map, count: int, points: int, seed: int) -> np.ndarray:
+    """``count`` noisy, rigidly moved copies of random directed paths, ``points`` each."""
+    rng = np.random.default_rng(seed)
+    names = sorted(the_map.directed_paths)
+    out = np.empty((count, points, 2))
+    for k in range(count):
+        truth = the_map.directed_paths[names[int(rng.integers(len(names)))]]
+        ref = resample(truth.geometry, points)
+        out[k] = _rigid(ref, rng.uniform(-3, 3), *rng.uniform(-5, 5, 2), rng.uniform(0.9, 1.1))
+        out[k] += rng.normal(0, 0.03, (points, 2))
+    out[0, 10:] = out[0, 10]  # a robot that stood still for most of the segment
+    return out
+
+
+@pytest.mark.parametrize("count", [1, 3, 9, 10, 40])
+def test_a_batch_of_segments_costs_each_segment_alone(paper_map: Map, count: int) -> None:
+    # Monte Carlo matches many segments at once (fewer and more segments than shapes
+    # take different loops); each row must be bit for bit the segment alone.
+    bank = ReferenceBank.build(paper_map, 50)
+    segments = _segments(paper_map, count, 173, seed=count)
+    batch = shape_costs_batch(bank, segments)
+    assert batch.shape == (count, bank.shapes.shape[0])
+    resampled = resample_batch(segments, 50)
+    for k in range(count):
+        np.testing.assert_array_equal(batch[k], shape_costs(bank, segments[k]))
+        np.testing.assert_array_equal(resampled[k], resample(segments[k], 50))
+
+
+def test_a_batch_against_a_large_bank_costs_each_segment_alone() -> None:
+    grid = map_from_document(generate_grid(6, 6, seed=1))
+    bank = ReferenceBank.build(grid, 50)
+    segments = _segments(grid, 4, 60, seed=4)
+    # Make the bank larger than the batch whichever way the grid came out.
+    many = ReferenceBank.from_shapes(
+        bank.names,
+        bank.shapes[bank.shape_of] + np.arange(len(bank.names))[:, None, None] * 1e-6,
+        bank.lengths_m,
+    )
+    assert many.shapes.shape[0] > 4
+    batch = shape_costs_batch(many, segments)
+    for k in range(4):
+        np.testing.assert_array_equal(batch[k], shape_costs(many, segments[k]))
+
+
+def test_a_non_finite_segment_costs_inf_without_touching_the_others(paper_map: Map) -> None:
+    bank = ReferenceBank.build(paper_map, 50)
+    segments = _segments(paper_map, 5, 80, seed=7)
+    spoilt = segments.copy()
+    spoilt[1, 30, 0] = math.nan
+    spoilt[3, 5, 1] = math.inf
+    batch = shape_costs_batch(bank, spoilt)
+    assert np.isinf(batch[[1, 3]]).all()
+    for k in (0, 2, 4):
+        np.testing.assert_array_equal(batch[k], shape_costs(bank, segments[k]))

@@ -1,0 +1,186 @@
+"""Monte Carlo in lock step: every trial is the sequential trial of its seed, whatever
+the batch; Ctrl-C keeps a summary of the trials finished; workers change nothing."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from roomba_dsl.cli.inputs import compile_mission_file
+from roomba_dsl.execute.dryrun import DryRun
+from roomba_dsl.execute.executor import RunResult
+from roomba_dsl.execute.montecarlo import auto_workers, run_lockstep, run_trials
+from roomba_dsl.execute.stats import summarize
+from roomba_dsl.localize.profile import load_profile
+from roomba_dsl.map.model import Action, Map
+from roomba_dsl.sim.noise import NoiseModel
+from roomba_dsl.sim.topological import TurnModel
+
+ROOT = Path(__file__).resolve().parent.parent
+MISSIONS = ROOT / "examples" / "missions"
+PROFILE = load_profile()
+
+
+@lru_cache(maxsize=32)
+def _dry(
+    mission: str,
+    open_loop: bool,
+    *,
+    perfect_turns: bool = False,
+    burst_p: float = 0.0,
+) -> DryRun:
+    compiled = compile_mission_file(str(MISSIONS / mission), None)
+    return DryRun.prepare(
+        compiled.plan,
+        compiled.the_map,
+        PROFILE,
+        open_loop=open_loop,
+        perfect_turns=perfect_turns,
+        noise=NoiseModel(burst_p=burst_p),
+    )
+
+
+def _key(result: RunResult) -> tuple[object, ...]:
+    return (
+        result.outcome,
+        result.crossroads,
+        result.replans,
+        result.localize_steps,
+        result.true_paths,
+        result.believed_paths,
+        result.legs_reached,
+        result.drift_m,
+    )
+
+
+@pytest.mark.parametrize("open_loop", [False, True], ids=["closed", "open"])
+@pytest.mark.parametrize(
+    "mission", ["paper-rounds.mission", "paper-table3.mission", "deliver.mission"]
+)
+def test_every_batched_trial_is_the_sequential_trial_of_its_seed(
+    mission: str, open_loop: bool
+) -> None:
+    dry = _dry(mission, open_loop)
+    seeds = range(1000, 1200)
+    # 37 slots: trials end at different crossroads and new ones join mid-run.
+    batched, complete = run_lockstep(dry, seeds, slots=37)
+    assert complete and len(batched) == len(seeds)
+    for seed, result in zip(seeds, batched, strict=True):
+        alone = dry.trial(seed, keep_reports=False)
+        assert _key(result) == _key(alone), f"seed {seed}"
+        assert result.reports == ()
+    if not open_loop:
+        # Not a vacuous match: the trials mis-turned, replanned and differ from each other.
+        assert sum(r.replans for r in batched) > 0
+        assert len({r.true_paths for r in batched}) > 10
+
+
+@pytest.mark.parametrize(
+    ("mission", "options"),
+    [
+        ("localize-then-go.mission", {}),  # start unknown: the true start is drawn too
+        ("paper-tour.mission", {"perfect_turns": True}),
+        ("paper-rounds.mission", {"burst_p": 0.3}),  # slip bursts draw more numbers
+    ],
+)
+def test_batched_trials_match_with_unknown_starts_perfect_turns_and_bursts(
+    mission: str, options: dict[str, object]
+) -> None:
+    dry = _dry(mission, False, **options)  # type: ignore[arg-type]
+    seeds = range(40)
+    batched, _ = run_lockstep(dry, seeds, slots=7)
+    for seed, result in zip(seeds, batched, strict=True):
+        assert _key(result) == _key(dry.trial(seed, keep_reports=False)), f"seed {seed}"
+
+
+def test_trials_summarize_the_same_trials_as_one_at_a_time() -> None:
+    dry = _dry("paper-rounds.mission", False)
+    summary, complete = dry.trials(120, 5, workers=1, slots=16)
+    assert complete
+    assert summary == summarize(dry.trial(s, keep_reports=False) for s in range(5, 125))
+
+
+def test_workers_give_the_same_results_in_the_same_order() -> None:
+    dry = _dry("deliver.mission", False)
+    alone, _ = run_trials(dry, range(90), workers=1, slots=8)
+    seen: list[tuple[int, int]] = []
+    split, complete = run_trials(
+        dry, range(90), workers=2, slots=8, progress=lambda d, n: seen.append((d, n))
+    )
+    assert complete
+    assert [_key(r) for r in split] == [_key(r) for r in alone]
+    assert seen[-1] == (90, 90) and [d for d, _ in seen] == sorted(d for d, _ in seen)
+
+
+def test_auto_workers_keep_small_runs_in_process() -> None:
+    assert auto_workers(10, slots=1024) == 1
+    assert 1 <= auto_workers(100_000, slots=1024) <= 2
+
+
+class _Interrupt:
+    """A progress callback that presses Ctrl-C at its ``after``-th call."""
+
+    def __init__(self, after: int) -> None:
+        self.after = after
+        self.calls = 0
+
+    def __call__(self, done: int, total: int) -> None:
+        self.calls += 1
+        if self.calls >= self.after:
+            raise KeyboardInterrupt
+
+
+def test_ctrl_c_keeps_the_trials_finished_before_the_first_unfinished_one() -> None:
+    dry = _dry("paper-table3.mission", False)
+    # Progress is reported after every step that finished a trial; no trial drives
+    # more than its budget (43 crossroads), so by the 45th report trial 0 is done.
+    results, complete = run_trials(dry, range(200), workers=1, slots=20, progress=_Interrupt(45))
+    assert not complete
+    assert 0 < len(results) < 200
+    expected = [dry.trial(s, keep_reports=False) for s in range(len(results))]
+    assert [_key(r) for r in results] == [_key(r) for r in expected]
+
+
+def test_ctrl_c_with_workers_keeps_whole_blocks_in_seed_order() -> None:
+    dry = _dry("paper-rounds.mission", False)
+    results, complete = run_trials(dry, range(160), workers=2, slots=10, progress=_Interrupt(1))
+    assert not complete
+    assert len(results) < 160  # the first block to finish may not be the first block
+    expected = [dry.trial(s, keep_reports=False) for s in range(len(results))]
+    assert [_key(r) for r in results] == [_key(r) for r in expected]
+
+
+def test_ctrl_c_in_trials_returns_a_partial_summary() -> None:
+    dry = _dry("paper-rounds.mission", False)
+    summary, complete = dry.trials(300, 0, _Interrupt(40), workers=1, slots=25)
+    assert not complete
+    assert 0 < summary.trials < 300
+    assert len(summary.crossroads) == summary.trials
+
+
+def test_ctrl_c_before_any_trial_finished_is_raised() -> None:
+    dry = _dry("paper-table3.mission", False)
+
+    def interrupted(arrive_on: str, goal: object) -> None:
+        raise KeyboardInterrupt
+
+    # Every closed-loop trial of the Table 3 drive mis-turns and replans at some point.
+    with pytest.raises(KeyboardInterrupt):
+        replace(dry, replan=interrupted).trials(50, 0, workers=1, slots=64)
+
+
+def test_turn_model_draws_as_rng_choice_does(paper_map: Map) -> None:
+    turns = TurnModel(paper_map)
+    for seed in range(300):
+        mine, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
+        for arrived in ("a1", "c2", "d1", "f2"):
+            for action in Action:
+                exits = paper_map.exits(arrived, action)
+                p = np.array([e.p for e in exits])
+                expected = exits[int(theirs.choice(len(exits), p=p / p.sum()))]
+                assert turns.draw(arrived, action, mine) == expected
+        assert mine.random() == theirs.random()  # the generators stay in step
