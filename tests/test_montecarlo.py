@@ -117,8 +117,8 @@ def test_workers_give_the_same_results_in_the_same_order() -> None:
 
 
 def test_auto_workers_keep_small_runs_in_process() -> None:
-    assert auto_workers(10, slots=1024) == 1
-    assert 1 <= auto_workers(100_000, slots=1024) <= 2
+    assert auto_workers(10) == 1
+    assert 1 <= auto_workers(100_000) <= 2
 
 
 class _Interrupt:

@@ -169,10 +169,10 @@ def test_a_batch_of_drives_is_each_drive_alone(paper_map: Map, path: str) -> Non
     for k in range(len(tracks)):
         draw_noise(draws, k, course, np.random.default_rng(100 + k), model)
     assert (draws.burst_at >= 0).any() and (draws.burst_at < 0).any()
-    samples, after = drive_courses(course, Tracks.of(tracks), draws, PROFILE, model)
+    drives = drive_courses(course, Tracks.of(tracks), draws, PROFILE, model)
     for k, track in enumerate(tracks):
         alone, next_track = drive_segment(
             course, track, np.random.default_rng(100 + k), PROFILE, model
         )
-        np.testing.assert_array_equal(samples[k], alone)
-        assert after.track(k) == next_track
+        np.testing.assert_array_equal(drives.samples(k), alone)
+        assert drives.tracks.track(k) == next_track

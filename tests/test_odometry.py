@@ -106,8 +106,8 @@ def test_a_batch_of_drives_integrates_each_drive_alone() -> None:
     rng = np.random.default_rng(3)
     left, right = rng.uniform(-0.01, 0.03, (2, 7, 40))
     x0, y0, phi0 = rng.uniform(-5, 5, (3, 7))
-    batch = integrate_wheel_travel_batch(left, right, 0.235, x0, y0, phi0)
-    assert batch.shape == (7, 41, 3)
+    x, y, phi = integrate_wheel_travel_batch(left, right, 0.235, x0, y0, phi0)
+    assert x.shape == y.shape == phi.shape == (7, 41)
     for k in range(7):
         alone = integrate_wheel_travel(left[k], right[k], 0.235, Pose(x0[k], y0[k], phi0[k]))
-        np.testing.assert_array_equal(batch[k], alone)
+        np.testing.assert_array_equal(np.stack([x[k], y[k], phi[k]], axis=1), alone)

@@ -163,7 +163,7 @@ class DryRun:
         if count < 1:
             raise UsageError(f"--trials {count}: need at least one trial")
         if workers is None:
-            workers = auto_workers(count, slots)
+            workers = auto_workers(count)
         results, complete = run_trials(
             self, range(seed, seed + count), workers=workers, slots=slots, progress=progress
         )

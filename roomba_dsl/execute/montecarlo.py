@@ -8,9 +8,10 @@ running advance together, one crossroad per step:
 1. **drive**: the trials are grouped by the directed path they are driving; each draws
    its noise from its own generator (:func:`roomba_dsl.sim.noise.draw_noise`), then
    :func:`roomba_dsl.sim.noise.drive_courses` drives the whole group at once;
-2. **filter**: each group's segments are shape-matched at once
-   (:meth:`Localizer.measure_batch`), then :meth:`Localizer.advance_batch` predicts
-   every trial with its own action and corrects it;
+2. **filter**: each group's segments are resampled at once (:class:`Resampled`), all
+   trials' are matched at once (:meth:`Localizer.measure_resampled`), then
+   :meth:`Localizer.advance_batch` predicts every trial with its own action and
+   corrects it;
 3. **decide**: per trial, :func:`roomba_dsl.execute.pilot.decide`, the one decision
    function every driver uses;
 4. **turn**: per trial, :meth:`TurnModel.draw` from its own generator.
@@ -45,8 +46,8 @@ import numpy as np
 
 from roomba_dsl.execute.executor import RunResult, _reached
 from roomba_dsl.execute.pilot import Belief, PilotState, decide, initial_state
-from roomba_dsl.localize.bayes import Measurements
 from roomba_dsl.localize.odometry import Pose
+from roomba_dsl.localize.shape import Resampled
 from roomba_dsl.map.model import Action
 from roomba_dsl.sim.noise import NoiseDraws, Tracks, course_for, draw_noise, drive_courses
 from roomba_dsl.sim.topological import TurnModel, odometry_drift_m
@@ -54,15 +55,19 @@ from roomba_dsl.sim.topological import TurnModel, odometry_drift_m
 if TYPE_CHECKING:
     from roomba_dsl.execute.dryrun import DryRun
 
-DEFAULT_SLOTS = 1024
+DEFAULT_SLOTS = 2048
 """Trials in flight at once: enough that each step's numpy calls are shared by many
-trials (measured: 256 to 4,096 all give about the same speed on the paper map)."""
+trials, and that the last steps, when few trials are left, are few (10,000 trials of
+the Table 3 drive: 1,024 slots about 10 % slower than 2,048; 4,096 no faster)."""
 MAX_AUTO_WORKERS = 2
 """Worker processes when the caller leaves it to :func:`auto_workers`: the issue's
 target machine has two cores, and a Monte Carlo run should leave a bigger one usable."""
-BLOCKS_PER_WORKER = 4
-"""Blocks of seeds per worker: progress is reported per block, and a block's last
-steps run with few trials in flight, so a handful per worker balances the two."""
+MIN_TRIALS_PER_WORKER = 1000
+"""Below this a worker costs more (the fork, the results sent back) than it saves."""
+BLOCKS_PER_WORKER = 2
+"""Blocks of seeds per worker: progress is reported per block, but a block's last steps
+run with few trials in flight (measured, 10,000 trials on two workers: 2 blocks each
+5.2-6.4 s, 4 blocks 6.9-7.1 s)."""
 
 
 class _Trial:
@@ -93,17 +98,17 @@ class _Trial:
         self.reached: list[bool] = []
 
 
-def auto_workers(trials: int, slots: int = DEFAULT_SLOTS) -> int:
+def auto_workers(trials: int) -> int:
     """How many worker processes :func:`run_trials` should use for ``trials`` trials:
-    one (in-process) unless every worker gets at least ``slots`` trials, the platform
-    can fork, and the process may use more than one CPU."""
+    one (in-process) unless every worker gets at least :data:`MIN_TRIALS_PER_WORKER`,
+    the platform can fork, and the process may use more than one CPU."""
     if "fork" not in multiprocessing.get_all_start_methods():
         return 1
     try:
         cpus = len(os.sched_getaffinity(0))
     except AttributeError:  # not on every platform
         cpus = os.cpu_count() or 1
-    return max(1, min(MAX_AUTO_WORKERS, cpus, trials // max(1, slots)))
+    return max(1, min(MAX_AUTO_WORKERS, cpus, trials // MIN_TRIALS_PER_WORKER))
 
 
 def run_trials(
@@ -222,6 +227,7 @@ def _run(
     turns = dry.turns or TurnModel(the_map)
     names, crossroads = localizer.names, localizer.crossroads
     paths = the_map.directed_paths
+    points = localizer.bank.points
     total = len(seeds)
     first_belief = localizer.initial(dry.plan.start)
     pilot_start = initial_state(legs, config, start_known=dry.plan.start is not None)
@@ -257,7 +263,7 @@ def _run(
         if not groups:
             return
         order: list[int] = []
-        parts: list[Measurements] = []
+        parts: list[Resampled] = []
         for path, members in groups.items():
             course = course_for(paths[path].geometry, profile, noise)
             draws = NoiseDraws.empty(course, len(members))
@@ -267,18 +273,20 @@ def _run(
             tracks = Tracks(
                 x[at], y[at], phi[at], clock[at], heading[at], left_res[at], right_res[at]
             )
-            samples, moved = drive_courses(course, tracks, draws, profile, noise)
+            drives = drive_courses(course, tracks, draws, profile, noise)
+            moved = drives.tracks
             x[at], y[at], phi[at], clock[at] = moved.x_m, moved.y_m, moved.phi_rad, moved.t_s
             heading[at], left_res[at], right_res[at] = (
                 moved.heading_rad,
                 moved.left_residual,
                 moved.right_residual,
             )
-            parts.append(localizer.measure_batch(samples[:, :, 1:3]))
+            parts.append(Resampled.of(drives.x_m, drives.y_m, points))
             order.extend(members)
         rows = np.array(order)
         actions = [live[slot].last_action for slot in order]  # type: ignore[union-attr]
-        estimates = localizer.advance_batch(beliefs[rows], actions, Measurements.concatenate(parts))
+        measured = localizer.measure_resampled(Resampled.concatenate(parts))
+        estimates = localizer.advance_batch(beliefs[rows], actions, measured)
         beliefs[rows] = estimates.log_belief
         state_i, p_state, crossroad_i, p_crossroad = localizer.best_batch(estimates.log_belief)
         finished_before = done

@@ -45,7 +45,12 @@ import numpy as np
 import numpy.typing as npt
 
 from roomba_dsl.localize.profile import LocalizationParams, RobotProfile
-from roomba_dsl.localize.shape import ReferenceBank, log_likelihoods, shape_costs_batch
+from roomba_dsl.localize.shape import (
+    ReferenceBank,
+    Resampled,
+    log_likelihoods,
+    resampled_costs,
+)
 from roomba_dsl.map.model import Action, Map
 
 FloatArray = npt.NDArray[np.float64]
@@ -506,9 +511,17 @@ class Localizer:
 
     def measure_batch(self, xy: FloatArray) -> Measurements:
         """:meth:`measure` of K segments of equal sample count, ``(K, n, 2)`` positions."""
+        points = np.asarray(xy, dtype=float)
+        return self.measure_resampled(
+            Resampled.of(points[:, :, 0], points[:, :, 1], self.bank.points)
+        )
+
+    def measure_resampled(self, segments: Resampled) -> Measurements:
+        """:meth:`measure` of K segments already resampled to the bank's point count
+        (segments of different lengths, resampled apart and joined)."""
         p = self.params
         # Per distinct shape, then expanded to the states (a grid has few shapes).
-        costs = shape_costs_batch(self.bank, xy, p.scale_min, p.scale_max)
+        costs = resampled_costs(self.bank, segments, p.scale_min, p.scale_max)
         log_lik = log_likelihoods(costs, p.tau_m, p.gate_m)
         return Measurements(
             log_likelihood=log_lik[:, self.bank.shape_of],

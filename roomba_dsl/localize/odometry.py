@@ -74,8 +74,8 @@ def integrate_wheel_travel(
     left = np.asarray(ds_left_m, dtype=float).reshape(1, -1)
     right = np.asarray(ds_right_m, dtype=float).reshape(1, -1)
     x0, y0, phi0 = (np.array([v]) for v in (start.x_m, start.y_m, start.phi_rad))
-    poses: FloatArray = integrate_wheel_travel_batch(left, right, wheel_base_m, x0, y0, phi0)[0]
-    return poses
+    x, y, phi = integrate_wheel_travel_batch(left, right, wheel_base_m, x0, y0, phi0)
+    return np.stack([x[0], y[0], phi[0]], axis=1)
 
 
 def integrate_wheel_travel_batch(
@@ -85,20 +85,20 @@ def integrate_wheel_travel_batch(
     x0_m: FloatArray,
     y0_m: FloatArray,
     phi0_rad: FloatArray,
-) -> FloatArray:
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     """:func:`integrate_wheel_travel` for K drives at once (Monte Carlo trials).
 
     Args:
         ds_left_m, ds_right_m: ``(K, n)`` wheel travel per sample, one drive per row.
         x0_m, y0_m, phi0_rad: ``(K,)`` the pose before each drive's first sample.
     Returns:
-        ``(K, n + 1, 3)``. Every operation works along a row, so row k is bit for bit
-        what the same drive gives alone (the single-drive form is this with K = 1).
+        ``x, y, phi``, each ``(K, n + 1)``. Every operation works along a row, so row k
+        is bit for bit what the same drive gives alone (the single-drive form is this
+        with K = 1).
     """
     left = np.asarray(ds_left_m, dtype=float)
     right = np.asarray(ds_right_m, dtype=float)
     k, n = left.shape
-    out = np.empty((k, n + 1, 3))
     # eq. 5: phi(k+1) = phi(k) + w T; eq. 1: w T = (ds_r - ds_l) / L
     phi = np.empty((k, n + 1))
     phi[:, 0] = 0.0
@@ -109,17 +109,16 @@ def integrate_wheel_travel_batch(
     travel = right + left
     travel *= 0.5
     before = np.ascontiguousarray(phi[:, :-1])
-    x0 = np.asarray(x0_m, dtype=float)
-    y0 = np.asarray(y0_m, dtype=float)
-    out[:, 0, 0] = x0
-    out[:, 0, 1] = y0
-    for axis, trig, origin in ((0, np.cos, x0), (1, np.sin, y0)):
+    out = []
+    for trig, origin in ((np.cos, x0_m), (np.sin, y0_m)):
         moved = trig(before)
         moved *= travel
-        np.cumsum(moved, axis=1, out=out[:, 1:, axis])
-        out[:, 1:, axis] += origin[:, None]
-    out[:, :, 2] = phi
-    return out
+        coordinate = np.empty((k, n + 1))
+        coordinate[:, 0] = 0.0
+        np.cumsum(moved, axis=1, out=coordinate[:, 1:])
+        coordinate += np.asarray(origin, dtype=float)[:, None]
+        out.append(coordinate)
+    return out[0], out[1], phi
 
 
 def integrate_wheel_speeds(

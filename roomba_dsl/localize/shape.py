@@ -279,15 +279,53 @@ def shape_costs_batch(
     with K = 1). A row with a non-finite value costs ``inf`` against every shape.
     """
     points = np.asarray(xy, dtype=float)
-    x = np.ascontiguousarray(points[:, :, 0])
-    y = np.ascontiguousarray(points[:, :, 1])
-    finite = np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1)
-    if not finite.all():
-        x[~finite] = 0.0
-        y[~finite] = 0.0
-    zx, zy = _resample_rows(x, y, bank.points)
-    zx -= zx.sum(axis=1, keepdims=True) / bank.points  # the mean, as np.mean computes it
-    zy -= zy.sum(axis=1, keepdims=True) / bank.points
+    resampled = Resampled.of(points[:, :, 0], points[:, :, 1], bank.points)
+    return resampled_costs(bank, resampled, scale_min, scale_max)
+
+
+@dataclass(frozen=True, eq=False)
+class Resampled:
+    """K segments resampled by arc length to a bank's point count, centred: what
+    matching reads. Segments of different sample counts are resampled apart and
+    joined (:meth:`concatenate`), then matched at once."""
+
+    x: FloatArray
+    """(K, n) centred x of the resampled points (0 for a non-finite segment)."""
+    y: FloatArray
+    finite: npt.NDArray[np.bool_]
+    """(K,) whether the segment's samples were all finite."""
+
+    @classmethod
+    def of(cls, x: npt.ArrayLike, y: npt.ArrayLike, points: int) -> Resampled:
+        """Resample ``(K, k)`` coordinates of K segments to ``points`` points each."""
+        xs = np.ascontiguousarray(x, dtype=float)
+        ys = np.ascontiguousarray(y, dtype=float)
+        finite = np.isfinite(xs).all(axis=1) & np.isfinite(ys).all(axis=1)
+        if not finite.all():
+            xs = np.where(finite[:, None], xs, 0.0)
+            ys = np.where(finite[:, None], ys, 0.0)
+        zx, zy = _resample_rows(xs, ys, points)
+        zx -= zx.sum(axis=1, keepdims=True) / points  # the mean, as np.mean computes it
+        zy -= zy.sum(axis=1, keepdims=True) / points
+        return cls(zx, zy, finite)
+
+    @classmethod
+    def concatenate(cls, parts: list[Resampled]) -> Resampled:
+        """The segments of ``parts``, in order."""
+        if len(parts) == 1:
+            return parts[0]
+        return cls(
+            np.concatenate([p.x for p in parts]),
+            np.concatenate([p.y for p in parts]),
+            np.concatenate([p.finite for p in parts]),
+        )
+
+
+def resampled_costs(
+    bank: ReferenceBank, segments: Resampled, scale_min: float = 0.95, scale_max: float = 1.05
+) -> FloatArray:
+    """J of resampled segments against every distinct shape of the bank: ``(K, U)``."""
+    zx, zy = segments.x, segments.y
     # The sums over the points of the inner and cross products of the centred points
     # with each reference give the best proper rotation, atan2(cross, dot).
     dot = np.einsum("kn,un->ku", zx, bank.x)
@@ -318,8 +356,8 @@ def shape_costs_batch(
         costs = _residual_sums(
             bank.x, bank.y, c0[:, :, None], c1[:, :, None], zx[:, None, :], zy[:, None, :]
         )
-    if not finite.all():
-        costs[~finite] = math.inf
+    if not segments.finite.all():
+        costs[~segments.finite] = math.inf
     return costs
 
 

@@ -139,6 +139,9 @@ class Course:
     """(N + 1,) time since the start of the drive, without the first spot turn."""
     first_heading_rad: float
     last_heading_rad: float
+    gain: FloatArray
+    """(2, 1) what the encoders count per metre a wheel really rolls, right then left
+    (the model's wheel-diameter ratio and floor scale)."""
 
 
 def prepare_course(geometry: npt.ArrayLike, model: NoiseModel, profile: RobotProfile) -> Course:
@@ -169,6 +172,9 @@ def prepare_course(geometry: npt.ArrayLike, model: NoiseModel, profile: RobotPro
     dt = ds / (profile.controller.follow_speed_mm_s / 1000.0) + np.abs(dth) * half_base / (
         profile.controller.turn_speed_mm_s / 1000.0
     )
+    # Encoders assume the nominal (mean) diameter: D_r = 2 E_d / (E_d + 1) D, D_l = 2 / (E_d + 1) D.
+    e_d = model.wheel_diameter_ratio
+    gain = np.array([[(e_d + 1.0) / (2.0 * e_d)], [(e_d + 1.0) / 2.0]]) * model.floor_scale
     return Course(
         ds=ds,
         dth=dth,
@@ -178,6 +184,7 @@ def prepare_course(geometry: npt.ArrayLike, model: NoiseModel, profile: RobotPro
         t_rel_s=np.concatenate([[0.0], np.cumsum(dt)]),
         first_heading_rad=float(headings[0]),
         last_heading_rad=float(headings[-1]),
+        gain=gain,
     )
 
 
@@ -264,12 +271,14 @@ class NoiseDraws:
     """(K,) the step a slip burst hits, -1 for none."""
     burst_normal: FloatArray
     """(K,) the burst's standard normal draw (0 where there is none)."""
+    bursts: list[int]
+    """The rows with a burst (so a batch without one costs nothing for them)."""
 
     @classmethod
     def empty(cls, course: Course, count: int) -> NoiseDraws:
         """Room for ``count`` drives of ``course``, to fill with :func:`draw_noise`."""
         width = 2 * course.ds.shape[0] + course.rot_at.shape[0] + 1
-        return cls(np.empty((count, width)), np.full(count, -1, np.intp), np.zeros(count))
+        return cls(np.empty((count, width)), np.full(count, -1, np.intp), np.zeros(count), [])
 
 
 def draw_noise(
@@ -280,6 +289,7 @@ def draw_noise(
     if model.burst_p > 0 and rng.random() < model.burst_p:
         draws.burst_at[row] = int(rng.integers(course.ds.shape[0]))
         draws.burst_normal[row] = float(rng.standard_normal())
+        draws.bursts.append(row)
 
 
 def drive_segment(
@@ -312,8 +322,24 @@ def drive_segment(
     course = course_for(geometry, profile, model)
     draws = NoiseDraws.empty(course, 1)
     draw_noise(draws, 0, course, rng, model)
-    samples, tracks = drive_courses(course, Tracks.of((track,)), draws, profile, model)
-    return samples[0], tracks.track(0)
+    drives = drive_courses(course, Tracks.of((track,)), draws, profile, model)
+    return drives.samples(0), drives.tracks.track(0)
+
+
+@dataclass(frozen=True, eq=False)
+class Drives:
+    """The odometry of K drives of one course: ``(K, n)`` arrays, one drive per row."""
+
+    t_s: FloatArray
+    x_m: FloatArray
+    y_m: FloatArray
+    phi_rad: FloatArray
+    tracks: Tracks
+    """Where each drive leaves its track, for the next segment."""
+
+    def samples(self, k: int) -> FloatArray:
+        """Drive ``k`` as :func:`drive_segment` returns it: ``(n, 4)`` rows ``t, x, y, phi``."""
+        return np.stack([self.t_s[k], self.x_m[k], self.y_m[k], self.phi_rad[k]], axis=1)
 
 
 def drive_courses(
@@ -322,44 +348,38 @@ def drive_courses(
     draws: NoiseDraws,
     profile: RobotProfile,
     model: NoiseModel = DEFAULT_NOISE,
-) -> tuple[FloatArray, Tracks]:
+) -> Drives:
     """Drive K robots along one course at once, each with its own track and draws.
 
     Every operation works along a drive's row, so drive k is bit for bit what it gives
     alone (:func:`drive_segment` is this with K = 1).
-
-    Returns:
-        ``(samples, tracks)``: ``(K, n, 4)`` rows of ``t, x, y, phi`` per drive (as
-        :func:`drive_segment`), and the tracks for the next segments.
     """
     n = course.ds.shape[0]
     rotations = course.rot_at.shape[0]
     normal = draws.normal
     count = normal.shape[0]
+    # The spot turn at the crossroad, from the heading the robot arrived with (none
+    # before the first segment: NaN there, the robot already faces the path).
     heading = tracks.heading_rad
-    known = ~np.isnan(heading)
-    first_turn = np.zeros(count)
-    if known.any():
-        first_turn[known] = _wrap(course.first_heading_rad - heading[known])
+    first_turn = _wrap(course.first_heading_rad - heading)
+    first_turn[np.isnan(heading)] = 0.0
 
     # The line follower leaves the crossroad `offset` off the line and steers back.
     offset = model.reacquire_heading_rad * normal[:, -1]
-    dth = course.dth - offset[:, None] * course.decay_step
+    dth = offset[:, None] * course.decay_step
+    np.subtract(course.dth, dth, out=dth)
     dth[:, 0] += first_turn + offset
 
     odo = profile.odometry
     half_base = 0.5 * odo.wheel_base_m
     # True wheel travel: row 0 right, row 1 left (the true wheel base turns the robot).
-    turn = dth * (half_base * model.wheel_base_ratio)
+    dth *= half_base * model.wheel_base_ratio
     wheels = np.empty((count, 2, n))
-    np.add(course.ds, turn, out=wheels[:, 0])
-    np.subtract(course.ds, turn, out=wheels[:, 1])
-    # Encoders assume the nominal (mean) diameter: D_r = 2 E_d / (E_d + 1) D, D_l = 2 / (E_d + 1) D.
-    e_d = model.wheel_diameter_ratio
-    gain = np.array([[(e_d + 1.0) / (2.0 * e_d)], [(e_d + 1.0) / 2.0]]) * model.floor_scale
-    measured = wheels * gain
+    np.add(course.ds, dth, out=wheels[:, 0])
+    np.subtract(course.ds, dth, out=wheels[:, 1])
+    measured = wheels * course.gain
     if model.slip_variance_m > 0:
-        spread = np.abs(wheels)
+        spread = np.abs(wheels, out=wheels)
         spread *= model.slip_variance_m
         np.sqrt(spread, out=spread)
         spread *= normal[:, : 2 * n].reshape(count, 2, n)
@@ -373,8 +393,8 @@ def drive_courses(
         measured[:, 0, course.rot_at] += slip
         measured[:, 1, course.rot_at] -= slip
 
-    burst = np.flatnonzero(draws.burst_at >= 0)
-    if burst.size:
+    if draws.bursts:
+        burst = np.array(draws.bursts)
         at = draws.burst_at[burst]
         slip_b = (model.burst_rad * half_base) * draws.burst_normal[burst]
         measured[burst, 0, at] += slip_b
@@ -386,25 +406,28 @@ def drive_courses(
             measured, odo.distance_per_count_m, (right_res, left_res)
         )
 
-    samples = np.empty((count, n + 1, 4))
-    samples[:, :, 1:] = integrate_wheel_travel_batch(
+    x, y, phi = integrate_wheel_travel_batch(
         measured[:, 1], measured[:, 0], odo.wheel_base_m, tracks.x_m, tracks.y_m, tracks.phi_rad
     )
-    samples[:, :, 0] = course.t_rel_s + tracks.t_s[:, None]
-    samples[:, 1:, 0] += (
-        np.abs(first_turn) * half_base / (profile.controller.turn_speed_mm_s / 1000.0)
-    )[:, None]
-    end = samples[:, -1]
-    new_tracks = Tracks(
-        x_m=end[:, 1].copy(),
-        y_m=end[:, 2].copy(),
-        phi_rad=end[:, 3].copy(),
-        t_s=end[:, 0].copy(),
-        heading_rad=np.full(count, course.last_heading_rad),
-        left_residual=left_res,
-        right_residual=right_res,
+    t = course.t_rel_s + tracks.t_s[:, None]
+    t[:, 1:] += (np.abs(first_turn) * half_base / (profile.controller.turn_speed_mm_s / 1000.0))[
+        :, None
+    ]
+    return Drives(
+        t_s=t,
+        x_m=x,
+        y_m=y,
+        phi_rad=phi,
+        tracks=Tracks(
+            x_m=x[:, -1].copy(),
+            y_m=y[:, -1].copy(),
+            phi_rad=phi[:, -1].copy(),
+            t_s=t[:, -1].copy(),
+            heading_rad=np.full(count, course.last_heading_rad),
+            left_residual=left_res,
+            right_residual=right_res,
+        ),
     )
-    return samples, new_tracks
 
 
 def _quantize(
@@ -423,8 +446,9 @@ def _quantize(
     cumulative[:, 0] += residual[0][:, None]
     cumulative[:, 1] += residual[1][:, None]
     counted = np.floor(cumulative)
-    steps = counted.copy()
-    steps[..., 1:] -= counted[..., :-1]
+    steps = np.empty_like(counted)
+    steps[..., 0] = counted[..., 0]
+    np.subtract(counted[..., 1:], counted[..., :-1], out=steps[..., 1:])
     steps *= per_count
     left_over = cumulative[..., -1] - counted[..., -1]
     return steps, (left_over[:, 0].copy(), left_over[:, 1].copy())

@@ -1,0 +1,101 @@
+"""Figure: how fast `dry-run --trials N` runs (issue 6: 10,000 trials of a 12-crossroad
+mission on the paper map in under 10 s).
+
+The mission is examples/missions/paper-table3.mission (start on d2, follow 11 paths:
+12 crossroads planned; closed loop drives about 19 per trial because of mis-turns).
+Timed: `DryRun.trials` (the lock-step Monte Carlo), closed and open loop, in one process
+and split over two worker processes; median wall time of ``--repeats`` runs, trials per
+second and crossroad steps (trials x crossroads driven) per second. Compiling the
+mission and building the filter are timed apart (once per run of the command). With
+``--cli`` also the whole command, `roomba-dsl dry-run ... --trials N --json`, start-up
+included.
+
+    python benchmarks/bench_dryrun_speed.py [--trials 10000] [--repeats 3] [--cli]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from roomba_dsl.cli.inputs import compile_mission_file
+from roomba_dsl.execute.dryrun import DryRun
+from roomba_dsl.localize.profile import load_profile
+
+ROOT = Path(__file__).resolve().parent.parent
+MISSION = ROOT / "examples" / "missions" / "paper-table3.mission"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=10_000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--cli", action="store_true", help="also time the whole command")
+    args = parser.parse_args()
+    cli = " --cli" if args.cli else ""
+    print(
+        f"command: python benchmarks/bench_dryrun_speed.py --trials {args.trials} "
+        f"--repeats {args.repeats}{cli}"
+    )
+    started = time.perf_counter()
+    compiled = compile_mission_file(str(MISSION), None)
+    profile = load_profile()
+    runs = {
+        loop: DryRun.prepare(compiled.plan, compiled.the_map, profile, open_loop=loop == "open")
+        for loop in ("closed", "open")
+    }
+    print(
+        f"{MISSION.name}: {len(compiled.plan.steps) + 1} crossroads planned; compile and "
+        f"prepare both loops: {time.perf_counter() - started:.2f} s"
+    )
+    print(
+        f"{'loop':<7} {'workers':>7} {'wall s (median)':>16} {'runs':>22} "
+        f"{'trials/s':>9} {'steps/s':>9} {'crossroads':>10} {'success':>8}"
+    )
+    for loop, run in runs.items():
+        for workers in (1, 2):
+            walls = []
+            for _ in range(args.repeats):
+                started = time.perf_counter()
+                summary, _ = run.trials(args.trials, 0, workers=workers)
+                walls.append(time.perf_counter() - started)
+            wall = statistics.median(walls)
+            steps = sum(summary.crossroads)
+            shown = " ".join(f"{w:.2f}" for w in walls)
+            print(
+                f"{loop:<7} {workers:>7} {wall:>16.2f} {shown:>22} {args.trials / wall:>9.0f} "
+                f"{steps / wall:>9.0f} {summary.mean_crossroads:>10.2f} "
+                f"{summary.success_rate:>8.2%}"
+            )
+    if args.cli:
+        for loop in ("closed", "open"):
+            command = [
+                sys.executable,
+                "-m",
+                "roomba_dsl",
+                "dry-run",
+                str(MISSION.relative_to(ROOT)),
+                "--trials",
+                str(args.trials),
+                "--json",
+                *(["--open-loop"] if loop == "open" else []),
+            ]
+            walls = []
+            for _ in range(args.repeats):
+                started = time.perf_counter()
+                subprocess.run(command, cwd=ROOT, check=True, capture_output=True)
+                walls.append(time.perf_counter() - started)
+            shown = " ".join(f"{w:.2f}" for w in walls)
+            print(
+                f"whole command, {loop} loop: {statistics.median(walls):.2f} s median "
+                f"({shown}): roomba-dsl dry-run {MISSION.relative_to(ROOT)} --trials "
+                f"{args.trials} --json{' --open-loop' if loop == 'open' else ''}"
+            )
+
+
+if __name__ == "__main__":
+    main()
