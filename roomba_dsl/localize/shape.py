@@ -230,14 +230,24 @@ class ReferenceBank:
         cls, names: tuple[str, ...], canon: FloatArray, lengths_m: FloatArray
     ) -> ReferenceBank:
         """A bank from canonical shapes ``(M, n, 2)`` (:func:`canonical_shape`), deduplicated."""
-        key = np.round(canon.reshape(len(names), -1), DEDUPE_DECIMALS)
-        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        # Rows equal once rounded share an entry, in order of first appearance (a dict of
+        # row bytes: np.unique(axis=0) sorts 40,000 rows of 100 numbers, 20x slower);
+        # adding 0.0 makes -0.0 and 0.0 one key.
+        key = np.round(canon.reshape(len(names), -1), DEDUPE_DECIMALS) + 0.0
+        seen: dict[bytes, int] = {}
+        first: list[int] = []
+        inverse = np.empty(len(names), dtype=np.intp)
+        for i, row in enumerate(key):
+            entry = seen.setdefault(row.tobytes(), len(first))
+            if entry == len(first):
+                first.append(i)
+            inverse[i] = entry
         shapes = np.ascontiguousarray(canon[first])
         return cls(
             names=names,
             shapes=shapes,
             flat=shapes.reshape(shapes.shape[0], -1),
-            shape_of=np.asarray(inverse, dtype=np.intp).reshape(-1),
+            shape_of=inverse,
             lengths_m=np.asarray(lengths_m, dtype=float),
             x=np.ascontiguousarray(shapes[:, :, 0]),
             y=np.ascontiguousarray(shapes[:, :, 1]),
