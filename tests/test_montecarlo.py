@@ -3,6 +3,8 @@ the batch; Ctrl-C keeps a summary of the trials finished; workers change nothing
 
 from __future__ import annotations
 
+import os
+import signal
 from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
@@ -17,6 +19,7 @@ from roomba_dsl.execute.montecarlo import auto_workers, run_lockstep, run_trials
 from roomba_dsl.execute.stats import summarize
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.map.model import Action, Map
+from roomba_dsl.mission.model import Goal, Step
 from roomba_dsl.sim.noise import NoiseModel
 from roomba_dsl.sim.topological import TurnModel
 
@@ -134,29 +137,50 @@ class _Interrupt:
             raise KeyboardInterrupt
 
 
-def test_ctrl_c_keeps_the_trials_finished_before_the_first_unfinished_one() -> None:
+@pytest.mark.parametrize("workers", [1, 2])
+def test_ctrl_c_finishes_the_trials_in_flight_and_starts_no_more(workers: int) -> None:
     dry = _dry("paper-table3.mission", False)
-    # Progress is reported after every step that finished a trial; no trial drives
-    # more than its budget (43 crossroads), so by the 45th report trial 0 is done.
-    results, complete = run_trials(dry, range(200), workers=1, slots=20, progress=_Interrupt(45))
+    interrupt = _Interrupt(5)
+    results, complete = run_trials(dry, range(400), workers=workers, slots=20, progress=interrupt)
     assert not complete
-    assert 0 < len(results) < 200
+    # Every trial started finished: an unbroken run of seeds, not the short trials
+    # that happened to end first.
+    assert 20 <= len(results) < 400
     expected = [dry.trial(s, keep_reports=False) for s in range(len(results))]
     assert [_key(r) for r in results] == [_key(r) for r in expected]
+    assert max(r.crossroads for r in results) > 19  # long trials too
 
 
-def test_ctrl_c_with_workers_keeps_whole_blocks_in_seed_order() -> None:
+def test_a_real_ctrl_c_is_the_same_as_one_from_progress() -> None:
     dry = _dry("paper-rounds.mission", False)
-    results, complete = run_trials(dry, range(160), workers=2, slots=10, progress=_Interrupt(1))
-    assert not complete
-    assert len(results) < 160  # the first block to finish may not be the first block
-    expected = [dry.trial(s, keep_reports=False) for s in range(len(results))]
-    assert [_key(r) for r in results] == [_key(r) for r in expected]
+
+    def press_ctrl_c(done: int, total: int) -> None:
+        if done >= 30:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    results, complete = run_trials(dry, range(500), workers=1, slots=25, progress=press_ctrl_c)
+    assert not complete and 30 <= len(results) < 500
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+
+
+def test_trials_of_a_worker_that_dies_are_run_here() -> None:
+    dry = _dry("paper-table3.mission", False)
+    parent = os.getpid()
+
+    def dies_in_a_worker(arrive_on: str, goal: Goal) -> tuple[Step, ...] | None:
+        if os.getpid() != parent:
+            os._exit(3)  # as if killed: no result, no exception sent
+        return dry.replan(arrive_on, goal)
+
+    doomed = replace(dry, replan=dies_in_a_worker)
+    results, complete = run_trials(doomed, range(60), workers=2, slots=8)
+    assert complete
+    assert [_key(r) for r in results] == [_key(dry.trial(s, keep_reports=False)) for s in range(60)]
 
 
 def test_ctrl_c_in_trials_returns_a_partial_summary() -> None:
     dry = _dry("paper-rounds.mission", False)
-    summary, complete = dry.trials(300, 0, _Interrupt(40), workers=1, slots=25)
+    summary, complete = dry.trials(300, 0, _Interrupt(3), workers=1, slots=25)
     assert not complete
     assert 0 < summary.trials < 300
     assert len(summary.crossroads) == summary.trials
@@ -168,7 +192,8 @@ def test_ctrl_c_before_any_trial_finished_is_raised() -> None:
     def interrupted(arrive_on: str, goal: object) -> None:
         raise KeyboardInterrupt
 
-    # Every closed-loop trial of the Table 3 drive mis-turns and replans at some point.
+    # Every closed-loop trial of the Table 3 drive mis-turns and replans at some point;
+    # a KeyboardInterrupt in the middle of a step is a second Ctrl-C: stop at once.
     with pytest.raises(KeyboardInterrupt):
         replace(dry, replan=interrupted).trials(50, 0, workers=1, slots=64)
 

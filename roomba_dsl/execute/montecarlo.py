@@ -24,22 +24,27 @@ gives alone; so trial ``i`` has the same :class:`RunResult` as ``DryRun.trial(se
 when one ends, its slot takes the next seed, so the batch stays full until the last
 trials. Results keep no per-crossroad reports, as the sequential Monte Carlo did not.
 
-:func:`run_trials` can also split the seeds into blocks over worker processes (forked,
-so the prepared DryRun is inherited, not pickled); the blocks are merged in seed
-order, so the results do not depend on how many workers ran them.
+:func:`run_trials` can also run the trials over worker processes (forked, so the
+prepared DryRun is inherited, not pickled), each a rolling pool taking the next trial
+from one shared count; results are merged in seed order, so they do not depend on how
+many workers ran them.
 
-A Ctrl-C stops the run and returns the trials finished so far, up to the first one
-that did not finish (seeds in an unbroken run, as the summary reports them).
+A first Ctrl-C starts no more trials and lets those in flight finish, so the trials
+done are seeds in an unbroken run (as the summary reports them, and an unbiased
+sample); a second stops at once, keeping the trials finished before the first
+unfinished one.
 """
 
 from __future__ import annotations
 
 import math
 import multiprocessing
+import multiprocessing.queues
 import os
+import queue
 import signal
+import threading
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, wait
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -53,6 +58,8 @@ from roomba_dsl.sim.noise import NoiseDraws, Tracks, course_for, draw_noise, dri
 from roomba_dsl.sim.topological import TurnModel, odometry_drift_m
 
 if TYPE_CHECKING:
+    from multiprocessing.sharedctypes import Synchronized
+
     from roomba_dsl.execute.dryrun import DryRun
 
 DEFAULT_SLOTS = 2048
@@ -64,10 +71,6 @@ MAX_AUTO_WORKERS = 2
 target machine has two cores, and a Monte Carlo run should leave a bigger one usable."""
 MIN_TRIALS_PER_WORKER = 1000
 """Below this a worker costs more (the fork, the results sent back) than it saves."""
-BLOCKS_PER_WORKER = 2
-"""Blocks of seeds per worker: progress is reported per block, but a block's last steps
-run with few trials in flight (measured, 10,000 trials on two workers: 2 blocks each
-5.2-6.4 s, 4 blocks 6.9-7.1 s)."""
 
 
 class _Trial:
@@ -111,6 +114,44 @@ def auto_workers(trials: int) -> int:
     return max(1, min(MAX_AUTO_WORKERS, cpus, trials // MIN_TRIALS_PER_WORKER))
 
 
+class _CtrlC:
+    """Ctrl-C during a run, in two steps: the first asks the run to start no more trials
+    and finish those in flight (so the trials done are an unbroken run of seeds: an
+    unbiased sample, not the short trials that happened to end first); a second stops
+    at once (KeyboardInterrupt). Only in the main thread, and only over Python's default
+    handler; elsewhere a Ctrl-C is the caller's as before."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Callable[..., object] | int | None = None
+
+    def __enter__(self) -> _CtrlC:
+        if (
+            threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        ):
+            self._previous = signal.signal(signal.SIGINT, self._first)
+        return self
+
+    def _first(self, signum: int, frame: object) -> None:
+        self.requested = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # the next one interrupts
+
+    def ask(self, progress: Callable[[int, int], None] | None, done: int, total: int) -> None:
+        """Call ``progress``; a KeyboardInterrupt from it counts as the first Ctrl-C."""
+        if progress is None:
+            return
+        try:
+            progress(done, total)
+        except KeyboardInterrupt:
+            self.requested = True
+
+    def __exit__(self, *exc: object) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            self._previous = None
+
+
 def run_trials(
     dry: DryRun,
     seeds: Sequence[int],
@@ -120,67 +161,110 @@ def run_trials(
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[list[RunResult], bool]:
     """:func:`run_lockstep` in this process (``workers`` 1), or over ``workers`` forked
-    processes, each running blocks of consecutive seeds in lock step.
+    processes, each a rolling pool of its own fed from one shared count of the trials
+    started (so none waits while another has work, and the run ends with one tail).
 
-    The results are the same either way (each trial depends only on its seed). With
-    workers, ``progress`` is called as blocks finish, and a Ctrl-C keeps the blocks
-    finished before the first unfinished one (workers ignore it; the blocks they
-    were running are dropped).
+    The results are the same either way (each trial depends only on its seed), in seed
+    order; ``progress`` is called as trials finish. Ctrl-C as :func:`run_lockstep`
+    (the workers ignore it: this process tells them to stop, or stops them). A worker
+    that dies leaves its trials to this process.
     """
     seeds = list(seeds)
     if workers <= 1 or len(seeds) < 2 or "fork" not in multiprocessing.get_all_start_methods():
         return run_lockstep(dry, seeds, slots=slots, progress=progress)
-    size = max(1, math.ceil(len(seeds) / (workers * BLOCKS_PER_WORKER)))
-    blocks = [seeds[i : i + size] for i in range(0, len(seeds), size)]
-    pool = ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=multiprocessing.get_context("fork"),
-        initializer=_start_worker,
-        initargs=(dry, slots),
+    context = multiprocessing.get_context("fork")
+    started = context.Value("q", 0)  # trials handed out so far; its lock hands them out
+    halt = context.Value("b", 0)  # 1: hand out no more
+    finished: multiprocessing.queues.Queue[list[tuple[int, RunResult]] | BaseException] = (
+        context.Queue()
     )
-    outputs: dict[int, tuple[list[RunResult], bool]] = {}
-    complete = True
-    try:
-        futures: dict[Future[tuple[list[RunResult], bool]], int] = {
-            pool.submit(_run_block, block): b for b, block in enumerate(blocks)
-        }
-        pending = set(futures)
-        done = 0
-        while pending:
-            finished, pending = wait(pending, return_when="FIRST_COMPLETED")
-            for future in finished:
-                outputs[futures[future]] = future.result()
-                done += len(outputs[futures[future]][0])
-            if progress:
-                progress(done, len(seeds))
-    except KeyboardInterrupt:
-        complete = False
-    finally:
-        pool.shutdown(wait=complete, cancel_futures=True)
-    results: list[RunResult] = []
-    for b in range(len(blocks)):
-        if b not in outputs:
-            return results, False
-        block_results, block_complete = outputs[b]
-        results.extend(block_results)
-        if not block_complete:
-            return results, False
-    return results, complete
+    slots = max(1, min(slots, math.ceil(len(seeds) / workers)))
+    processes = [
+        context.Process(
+            target=_work, args=(dry, seeds, started, halt, finished, slots), daemon=True
+        )
+        for _ in range(workers)
+    ]
+    results: list[RunResult | None] = [None] * len(seeds)
+    done = 0
+    with _CtrlC() as ctrl_c:
+        try:
+            for process in processes:
+                process.start()
+            gone = False
+            while done < len(seeds):
+                if ctrl_c.requested and not halt.value:
+                    with halt.get_lock():
+                        halt.value = 1
+                if halt.value and done >= started.value:
+                    break  # every trial started has finished
+                try:
+                    item = finished.get(timeout=0.1)
+                except queue.Empty:
+                    if gone:
+                        break  # every worker left, and what they sent is read
+                    gone = all(process.exitcode is not None for process in processes)
+                    continue
+                if isinstance(item, BaseException):
+                    raise item
+                for index, result in item:
+                    results[index] = result
+                done += len(item)
+                ctrl_c.ask(progress, done, len(seeds))
+        except KeyboardInterrupt:
+            return _finished_prefix(results), False
+        finally:
+            for process in processes:
+                if process.is_alive():
+                    process.terminate()
+                process.join()
+        missing = [i for i, result in enumerate(results) if result is None]
+        if halt.value:
+            return _finished_prefix(results), False
+    if missing:  # a worker died (killed, out of memory): run its trials here
+        rest, complete = run_lockstep(dry, [seeds[i] for i in missing], slots=slots)
+        for i, result in zip(missing, rest, strict=False):
+            results[i] = result
+        if not complete:
+            return _finished_prefix(results), False
+    return _finished_prefix(results), True
 
 
-_WORKER: list[tuple[DryRun, int]] = []
-"""In a worker process only: the DryRun it inherited and its slot count."""
-
-
-def _start_worker(dry: DryRun, slots: int) -> None:
-    # Ctrl-C is the parent's to handle: it drops the blocks still running.
+def _work(
+    dry: DryRun,
+    seeds: list[int],
+    started: Synchronized[int],
+    halt: Synchronized[int],
+    finished: multiprocessing.queues.Queue[list[tuple[int, RunResult]] | BaseException],
+    slots: int,
+) -> None:
+    """A worker process: trials from the shared count until none are left (or the
+    parent says halt)."""
+    # Ctrl-C is the parent's to handle: it tells the workers to halt, or stops them.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _WORKER.append((dry, slots))
+
+    def take() -> int | None:
+        with started.get_lock():
+            index = started.value
+            if index >= len(seeds) or halt.value:
+                return None
+            started.value = index + 1
+        return index
+
+    try:
+        _run(dry, seeds, take, finished.put, slots)
+    except BaseException as exc:  # handed to the parent, which raises it
+        finished.put(exc)
 
 
-def _run_block(seeds: list[int]) -> tuple[list[RunResult], bool]:
-    dry, slots = _WORKER[0]
-    return run_lockstep(dry, seeds, slots=slots)
+def _finished_prefix(results: Sequence[RunResult | None]) -> list[RunResult]:
+    """The results up to the first trial without one."""
+    out: list[RunResult] = []
+    for result in results:
+        if result is None:
+            break
+        out.append(result)
+    return out
 
 
 def run_lockstep(
@@ -190,45 +274,58 @@ def run_lockstep(
     slots: int = DEFAULT_SLOTS,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[list[RunResult], bool]:
-    """Run one trial of ``dry`` per seed, in lock step.
+    """Run one trial of ``dry`` per seed, in lock step, in this process.
 
     Args:
         seeds: one per trial; trial ``i`` is ``dry.trial(seeds[i])``.
         slots: trials in flight at once.
         progress: called with (trials finished, trials) after each step that
-            finished some.
+            finished some; a KeyboardInterrupt from it counts as a Ctrl-C.
     Returns:
-        The results in seed order, and whether all ran: after a Ctrl-C, the results
-        of the trials finished before the first unfinished one.
+        The results in seed order, and whether all ran. A first Ctrl-C starts no more
+        trials and finishes those in flight (a few dozen crossroads at most), so the
+        results are every trial started; a second stops at once, with the trials
+        finished before the first unfinished one.
     """
     total = len(seeds)
     results: list[RunResult | None] = [None] * total
-    try:
-        _run(dry, seeds, results, max(1, min(slots, total)), progress)
-    except KeyboardInterrupt:
-        finished: list[RunResult] = []
-        for result in results:
-            if result is None:
-                break
-            finished.append(result)
-        return finished, False
-    return [r for r in results if r is not None], True
+    pending = iter(range(total))
+    done = 0
+    with _CtrlC() as ctrl_c:
+
+        def take() -> int | None:
+            return None if ctrl_c.requested else next(pending, None)
+
+        def record(batch: list[tuple[int, RunResult]]) -> None:
+            nonlocal done
+            for index, result in batch:
+                results[index] = result
+            done += len(batch)
+            ctrl_c.ask(progress, done, total)
+
+        try:
+            _run(dry, seeds, take, record, max(1, min(slots, total)))
+        except KeyboardInterrupt:
+            return _finished_prefix(results), False
+        return _finished_prefix(results), not ctrl_c.requested and done == total
 
 
 def _run(
     dry: DryRun,
     seeds: Sequence[int],
-    results: list[RunResult | None],
+    take: Callable[[], int | None],
+    emit: Callable[[list[tuple[int, RunResult]]], None],
     slots: int,
-    progress: Callable[[int, int], None] | None,
 ) -> None:
+    """The lock-step loop: trials ``take()`` hands out (indices into ``seeds``, None
+    when there are no more) run in ``slots``; each step's finished trials go to
+    ``emit`` as ``(index, result)``."""
     the_map, legs, localizer, config = dry.the_map, dry.legs, dry.localizer, dry.config
     profile, noise, replan = dry.profile, dry.noise, dry.replan
     turns = dry.turns or TurnModel(the_map)
     names, crossroads = localizer.names, localizer.crossroads
     paths = the_map.directed_paths
     points = localizer.bank.points
-    total = len(seeds)
     first_belief = localizer.initial(dry.plan.start)
     pilot_start = initial_state(legs, config, start_known=dry.plan.start is not None)
 
@@ -238,11 +335,9 @@ def _run(
     x, y, phi, clock = (np.zeros(slots) for _ in range(4))
     heading = np.full(slots, np.nan)
     left_res, right_res = np.zeros(slots), np.zeros(slots)
-    queue = iter(range(total))
-    done = 0
 
     def admit(slot: int) -> None:
-        index = next(queue, None)
+        index = take()
         if index is None:
             live[slot] = None
             return
@@ -289,7 +384,7 @@ def _run(
         estimates = localizer.advance_batch(beliefs[rows], actions, measured)
         beliefs[rows] = estimates.log_belief
         state_i, p_state, crossroad_i, p_crossroad = localizer.best_batch(estimates.log_belief)
-        finished_before = done
+        ended: list[tuple[int, RunResult]] = []
         for slot, si, ps, ci, pc in zip(
             order,
             state_i.tolist(),
@@ -309,7 +404,7 @@ def _run(
             if decision.outcome is not None:
                 state = trial.state
                 pose = Pose(float(x[slot]), float(y[slot]), float(phi[slot]))
-                results[trial.index] = RunResult(
+                result = RunResult(
                     outcome=decision.outcome,
                     crossroads=state.crossroads,
                     replans=state.replans,
@@ -319,7 +414,7 @@ def _run(
                     legs_reached=tuple(trial.reached),
                     drift_m=odometry_drift_m(the_map, trial.start, trial.driving, pose),
                 )
-                done += 1
+                ended.append((trial.index, result))
                 admit(slot)
                 continue
             action = decision.action
@@ -330,5 +425,5 @@ def _run(
                 chosen = turns.draw(trial.driving, action, trial.rng)
             trial.driving = chosen.depart_on.name
             trial.last_action = action
-        if progress and done > finished_before:
-            progress(done, total)
+        if ended:
+            emit(ended)
