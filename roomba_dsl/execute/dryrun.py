@@ -144,8 +144,8 @@ class DryRun:
         workers: int | None = None,
         slots: int = DEFAULT_SLOTS,
     ) -> tuple[Summary, bool]:
-        """``count`` trials seeded ``seed, seed + 1, ...``, in lock step; stops early on
-        Ctrl-C.
+        """``count`` trials seeded ``seed, seed + 1, ...``, in lock step; trial ``i`` is
+        ``trial(seed + i)``. Stops early on Ctrl-C.
 
         Args:
             progress: called with (trials finished, count) as trials finish.
@@ -154,11 +154,13 @@ class DryRun:
                 results do not depend on it.
             slots: trials in flight at once per process (:func:`run_lockstep`).
         Returns:
-            The summary of the trials run (after a Ctrl-C: those finished before the
-            first unfinished one), and whether all ``count`` ran.
+            The summary of the trials run, and whether all ``count`` ran. A first
+            Ctrl-C starts no more trials and finishes those in flight, so the summary
+            covers seeds ``seed`` to ``seed + n - 1``; a second stops at once (the
+            trials finished before the first unfinished one).
         Raises:
             UsageError: ``count`` < 1.
-            KeyboardInterrupt: Ctrl-C before any trial finished.
+            KeyboardInterrupt: stopped before any trial finished.
         """
         if count < 1:
             raise UsageError(f"--trials {count}: need at least one trial")
