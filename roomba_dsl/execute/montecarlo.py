@@ -352,9 +352,11 @@ def _run(
         admit(slot)
     while True:
         groups: dict[str, list[int]] = {}
+        running: dict[int, _Trial] = {}
         for slot, trial in enumerate(live):
             if trial is not None:
                 groups.setdefault(trial.driving, []).append(slot)
+                running[slot] = trial
         if not groups:
             return
         order: list[int] = []
@@ -363,7 +365,7 @@ def _run(
             course = course_for(paths[path].geometry, profile, noise)
             draws = NoiseDraws.empty(course, len(members))
             for row, slot in enumerate(members):
-                draw_noise(draws, row, course, live[slot].rng, noise)  # type: ignore[union-attr]
+                draw_noise(draws, row, course, running[slot].rng, noise)
             at = np.array(members)
             tracks = Tracks(
                 x[at], y[at], phi[at], clock[at], heading[at], left_res[at], right_res[at]
@@ -379,7 +381,7 @@ def _run(
             parts.append(Resampled.of(drives.x_m, drives.y_m, points))
             order.extend(members)
         rows = np.array(order)
-        actions = [live[slot].last_action for slot in order]  # type: ignore[union-attr]
+        actions = [running[slot].last_action for slot in order]
         measured = localizer.measure_resampled(Resampled.concatenate(parts))
         estimates = localizer.advance_batch(beliefs[rows], actions, measured)
         beliefs[rows] = estimates.log_belief
@@ -393,8 +395,7 @@ def _run(
             p_crossroad.tolist(),
             strict=True,
         ):
-            trial = live[slot]
-            assert trial is not None
+            trial = running[slot]
             belief = Belief(names[si], ps, crossroads[ci], pc)
             trial.state, decision = decide(trial.state, legs, belief, the_map, replan, config)
             trial.believed.append(belief.path)

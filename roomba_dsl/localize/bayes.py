@@ -570,14 +570,14 @@ class Localizer:
         """:meth:`update` of each row of ``(K, N)``: predict with its action (None: not
         at all) and correct with its measurement."""
         moved = [k for k, a in enumerate(actions) if a is not None]
+        chosen = [a for a in actions if a is not None]
         if len(moved) == len(actions):
-            priors = self.predict_batch(log_beliefs, actions)  # type: ignore[arg-type]
+            priors = self.predict_batch(log_beliefs, chosen)
         elif not moved:
             priors = log_beliefs
         else:
             priors = log_beliefs.copy()
-            chosen = [actions[k] for k in moved]
-            priors[moved] = self.predict_batch(log_beliefs[moved], chosen)  # type: ignore[arg-type]
+            priors[moved] = self.predict_batch(log_beliefs[moved], chosen)
         return self.correct_batch(priors, measurements)
 
     # -- reading beliefs -------------------------------------------------------------
