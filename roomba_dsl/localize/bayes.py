@@ -179,9 +179,9 @@ def normalize(log_values: FloatArray) -> tuple[FloatArray, float]:
 
 def normalize_rows(log_values: FloatArray) -> tuple[FloatArray, FloatArray]:
     """:func:`normalize` of each row of ``(K, N)``; returns ``(K, N)`` and ``(K,)`` totals."""
-    peak = np.max(log_values, axis=1)
+    peak = np.maximum.reduce(log_values, axis=1)
     finite = np.isfinite(peak)
-    if not finite.all():  # such rows come back as they are, their total the peak
+    if not np.logical_and.reduce(finite):  # such rows come back as they are, their total the peak
         shifted = log_values.copy()
         totals = peak.copy()
         if finite.any():
@@ -190,7 +190,7 @@ def normalize_rows(log_values: FloatArray) -> tuple[FloatArray, FloatArray]:
             totals[finite] = row_totals
         return shifted, totals
     shifted = log_values - peak[:, None]
-    rest = np.log(np.exp(shifted).sum(axis=1))
+    rest = np.log(np.add.reduce(np.exp(shifted), axis=1))
     shifted -= rest[:, None]
     return shifted, peak + rest
 
@@ -230,9 +230,11 @@ def predict_rows(
             table shared by every row.
     """
     count, n = log_beliefs.shape
-    peak = np.max(log_beliefs, axis=1)
+    peak = np.maximum.reduce(log_beliefs, axis=1)
     usable = np.isfinite(peak)
-    if not usable.all():  # no usable belief: start over (the caller sees `reset` later)
+    if not np.logical_and.reduce(
+        usable
+    ):  # no usable belief: start over (the caller sees `reset` later)
         restart: FloatArray = np.tile(uniform(n), (count, 1))
         if usable.any():
             keep = np.flatnonzero(usable)
@@ -241,13 +243,15 @@ def predict_rows(
             restart[keep] = predict_rows(log_beliefs[keep], rows_src, rows_prob, kidnap_p)
         return restart
     weights = np.exp(log_beliefs - peak[:, None])  # in (0, 1]; below e^-745 of the peak: 0
-    gathered = weights[np.arange(count)[:, None, None], src]  # (K, N, W)
+    # weights[k, src[k, q, w]], one flat gather (row k's states start at k n).
+    flat = src if count == 1 else src + (np.arange(count) * n)[:, None, None]
+    gathered = weights.take(flat)  # (K, N, W)
     gathered *= prob
-    mass: FloatArray = gathered.sum(axis=2)
+    mass: FloatArray = np.add.reduce(gathered, axis=2)
     prior: FloatArray
     if kidnap_p > 0.0:
         mass *= 1.0 - kidnap_p
-        mass += (kidnap_p * weights.sum(axis=1) / n)[:, None]
+        mass += (kidnap_p * np.add.reduce(weights, axis=1) / n)[:, None]
         prior = np.log(mass)
     else:
         prior = np.full(mass.shape, -math.inf)
@@ -277,7 +281,7 @@ def correct_rows(
     """:func:`correct` of each row of ``(K, N)``: posteriors, ``(K,)`` evidence and resets."""
     posterior, evidence = normalize_rows(log_prior + log_likelihood)
     reset = ~np.isfinite(evidence)
-    if reset.any():
+    if np.logical_or.reduce(reset):
         rows = np.flatnonzero(reset)
         likelihood = log_likelihood[rows]
         fallback = np.where(np.isfinite(likelihood), likelihood, -math.inf)
@@ -301,7 +305,7 @@ def entropy_fractions(log_beliefs: FloatArray) -> FloatArray:
     p = np.exp(log_beliefs)
     terms = np.zeros_like(p)
     np.multiply(p, log_beliefs, out=terms, where=p > 0.0)
-    entropy = -terms.sum(axis=1)
+    entropy = -np.add.reduce(terms, axis=1)
     fractions: FloatArray = np.maximum(0.0, entropy / math.log(n))
     return fractions
 
@@ -526,7 +530,7 @@ class Localizer:
         return Measurements(
             log_likelihood=log_lik[:, self.bank.shape_of],
             shape_costs_m=costs,
-            unmatched=np.min(costs, axis=1) > p.gate_m,
+            unmatched=np.minimum.reduce(costs, axis=1) > p.gate_m,
         )
 
     def correct(self, log_prior: FloatArray, measurement: Measurement) -> Estimate:
@@ -589,8 +593,8 @@ class Localizer:
 
     def probabilities_batch(self, log_beliefs: FloatArray) -> FloatArray:
         """:meth:`probabilities` of each row of ``(K, N)``."""
-        p: FloatArray = np.exp(log_beliefs - np.max(log_beliefs, axis=1, keepdims=True))
-        p /= p.sum(axis=1, keepdims=True)
+        p: FloatArray = np.exp(log_beliefs - np.maximum.reduce(log_beliefs, axis=1, keepdims=True))
+        p /= np.add.reduce(p, axis=1, keepdims=True)
         return p
 
     def crossroad_probabilities(self, log_belief: FloatArray) -> FloatArray:

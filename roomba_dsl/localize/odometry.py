@@ -102,7 +102,7 @@ def integrate_wheel_travel_batch(
     # eq. 5: phi(k+1) = phi(k) + w T; eq. 1: w T = (ds_r - ds_l) / L
     phi = np.empty((k, n + 1))
     phi[:, 0] = 0.0
-    np.cumsum(right - left, axis=1, out=phi[:, 1:])
+    np.add.accumulate(right - left, axis=1, out=phi[:, 1:])  # np.cumsum, without its wrapper
     phi *= 1.0 / wheel_base_m
     phi += np.asarray(phi0_rad, dtype=float)[:, None]
     # eq. 2-4: v T = (ds_r + ds_l) / 2 along the heading *before* the step (Euler).
@@ -115,7 +115,7 @@ def integrate_wheel_travel_batch(
         moved *= travel
         coordinate = np.empty((k, n + 1))
         coordinate[:, 0] = 0.0
-        np.cumsum(moved, axis=1, out=coordinate[:, 1:])
+        np.add.accumulate(moved, axis=1, out=coordinate[:, 1:])
         coordinate += np.asarray(origin, dtype=float)[:, None]
         out.append(coordinate)
     return out[0], out[1], phi

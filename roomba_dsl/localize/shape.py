@@ -85,13 +85,13 @@ def _resample_rows(x: FloatArray, y: FloatArray, n: int) -> tuple[FloatArray, Fl
     rows, k = x.shape
     arc = np.empty((rows, k))
     arc[:, 0] = 0.0
-    step = np.diff(x, axis=1)
+    step = x[:, 1:] - x[:, :-1]
     step *= step
-    rise = np.diff(y, axis=1)
+    rise = y[:, 1:] - y[:, :-1]
     rise *= rise
     step += rise
     np.sqrt(step, out=step)  # as np.hypot, several times faster (metres: no overflow)
-    np.cumsum(step, axis=1, out=arc[:, 1:])
+    np.add.accumulate(step, axis=1, out=arc[:, 1:])  # np.cumsum, without its wrapper
     total = arc[:, -1]
     where = _fractions(n) * total[:, None]  # (rows, n)
     last = k - 1
@@ -109,27 +109,27 @@ def _resample_rows(x: FloatArray, y: FloatArray, n: int) -> tuple[FloatArray, Fl
         j = found.reshape(rows, n) - 1 - base
         np.minimum(np.maximum(j, 0, out=j), last, out=j)
         while True:  # the index of the last arc value <= where, exactly
-            up = (j < last) & (np.take(arc, base + np.minimum(j + 1, last)) <= where)
-            down = (j > 0) & (np.take(arc, base + j) > where)
+            up = (j < last) & (arc.take(base + np.minimum(j + 1, last)) <= where)
+            down = (j > 0) & (arc.take(base + j) > where)
             if not (up.any() or down.any()):
                 break
             j += up
             j -= down
     at = base + j
     ahead = base + np.minimum(j + 1, last)
-    a0 = np.take(arc, at)
+    a0 = arc.take(at)
     exact = (j == last) | (a0 == where)
-    width = np.take(arc, ahead) - a0
-    width[exact] = 1.0
+    width = arc.take(ahead) - a0
+    np.copyto(width, 1.0, where=exact)
     offset = where - a0
     out = []
     for coord in (x, y):
-        v0 = np.take(coord, at)
-        value = np.take(coord, ahead) - v0
+        v0 = coord.take(at)
+        value = coord.take(ahead) - v0
         value /= width  # the slope
         value *= offset
         value += v0
-        value[exact] = v0[exact]
+        np.copyto(value, v0, where=exact)
         out.append(value)
     # A polyline of no length: its first point, n times.
     still = total <= 0.0
@@ -310,13 +310,15 @@ class Resampled:
         """Resample ``(K, k)`` coordinates of K segments to ``points`` points each."""
         xs = np.ascontiguousarray(x, dtype=float)
         ys = np.ascontiguousarray(y, dtype=float)
-        finite = np.isfinite(xs).all(axis=1) & np.isfinite(ys).all(axis=1)
+        # A NaN or an infinity anywhere in a row makes its sum non-finite (as does a sum
+        # past 1e308 m, which is no segment either).
+        finite = np.isfinite(np.add.reduce(xs, axis=1) + np.add.reduce(ys, axis=1))
         if not finite.all():
             xs = np.where(finite[:, None], xs, 0.0)
             ys = np.where(finite[:, None], ys, 0.0)
         zx, zy = _resample_rows(xs, ys, points)
-        zx -= zx.sum(axis=1, keepdims=True) / points  # the mean, as np.mean computes it
-        zy -= zy.sum(axis=1, keepdims=True) / points
+        zx -= np.add.reduce(zx, axis=1, keepdims=True) / points  # the mean, as np.mean has it
+        zy -= np.add.reduce(zy, axis=1, keepdims=True) / points
         return cls(zx, zy, finite)
 
     @classmethod
@@ -343,7 +345,7 @@ def resampled_costs(
     cross = np.einsum("kn,un->ku", zx, bank.y)
     cross -= np.einsum("kn,un->ku", zy, bank.x)
     norm = np.hypot(dot, cross)  # the best proper rotation's inner product
-    energy = (zx * zx + zy * zy).sum(axis=-1)  # (K,)
+    energy = np.add.reduce(zx * zx + zy * zy, axis=-1)  # (K,)
     extent = energy > _TINY
     # s R(theta) with s = clip(norm / energy) and (cos, sin) = (dot, cross) / norm, as
     # c0 = s cos, c1 = s sin; norm == 0 (no best rotation) and a segment of no extent
@@ -392,7 +394,7 @@ def _residual_sums(
     dy *= dy
     dx += dy
     np.sqrt(dx, out=dx)
-    sums: FloatArray = dx.sum(axis=-1)
+    sums: FloatArray = np.add.reduce(dx, axis=-1)
     return sums
 
 

@@ -32,7 +32,7 @@ segment (one pass of numpy per quantity), fast enough for Monte Carlo runs.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -231,19 +231,22 @@ class Tracks:
     @classmethod
     def of(cls, tracks: Sequence[Track]) -> Tracks:
         """The tracks as arrays, in order."""
-
-        def col(values: Iterable[float]) -> FloatArray:
-            return np.fromiter(values, dtype=float, count=len(tracks))
-
-        return cls(
-            x_m=col(t.pose.x_m for t in tracks),
-            y_m=col(t.pose.y_m for t in tracks),
-            phi_rad=col(t.pose.phi_rad for t in tracks),
-            t_s=col(t.t_s for t in tracks),
-            heading_rad=col(math.nan if t.heading_rad is None else t.heading_rad for t in tracks),
-            left_residual=col(t.left_residual for t in tracks),
-            right_residual=col(t.right_residual for t in tracks),
-        )
+        columns = np.array(
+            [
+                (
+                    t.pose.x_m,
+                    t.pose.y_m,
+                    t.pose.phi_rad,
+                    t.t_s,
+                    math.nan if t.heading_rad is None else t.heading_rad,
+                    t.left_residual,
+                    t.right_residual,
+                )
+                for t in tracks
+            ],
+            dtype=float,
+        ).T.copy()
+        return cls(*columns)
 
     def track(self, k: int) -> Track:
         """Track ``k`` as a :class:`Track`."""
@@ -339,7 +342,10 @@ class Drives:
 
     def samples(self, k: int) -> FloatArray:
         """Drive ``k`` as :func:`drive_segment` returns it: ``(n, 4)`` rows ``t, x, y, phi``."""
-        return np.stack([self.t_s[k], self.x_m[k], self.y_m[k], self.phi_rad[k]], axis=1)
+        out = np.empty((self.t_s.shape[1], 4))
+        for column, values in enumerate((self.t_s, self.x_m, self.y_m, self.phi_rad)):
+            out[:, column] = values[k]
+        return out
 
 
 def drive_courses(
@@ -441,7 +447,7 @@ def _quantize(
     Returns:
         The counted travel in metres and the fractions left over for the next drive.
     """
-    cumulative = np.cumsum(travel, axis=-1)
+    cumulative = np.add.accumulate(travel, axis=-1)  # np.cumsum, without its wrapper
     cumulative *= 1.0 / per_count
     cumulative[:, 0] += residual[0][:, None]
     cumulative[:, 1] += residual[1][:, None]
