@@ -9,7 +9,7 @@ import sys
 import time
 from typing import TYPE_CHECKING, Any
 
-from roomba_dsl.cli.render import print_diagnostics
+from roomba_dsl.cli.render import belief_text, decision_text, print_diagnostics
 from roomba_dsl.errors import Diagnostic, MissionError, Span, UsageError
 
 if TYPE_CHECKING:
@@ -120,7 +120,7 @@ def _single_logged(args: argparse.Namespace, run: DryRun, log: TripLogWriter | N
         keep_samples=bool(args.plot),
     )
     if log:
-        log.close(_outcome_word(result))
+        log.close(result.verdict)
     if args.plot:
         from roomba_dsl.viz.trip_plot import plot_trial
 
@@ -132,7 +132,7 @@ def _single_logged(args: argparse.Namespace, run: DryRun, log: TripLogWriter | N
         if result.drift_m is not None:
             print(f"odometry drift at the end: {result.drift_m:.2f} m")
         print(
-            f"outcome: {_outcome_word(result)} after {result.crossroads} crossroads, "
+            f"outcome: {result.verdict} after {result.crossroads} crossroads, "
             f"{result.replans} replans, {result.localize_steps} localizing steps"
             + (f", localization accuracy {acc:.0%}" if acc is not None else "")
         )
@@ -144,12 +144,9 @@ def _single_logged(args: argparse.Namespace, run: DryRun, log: TripLogWriter | N
 
 
 def _print_crossroad(report: CrossroadReport) -> None:
-    belief = "  ".join(f"{name} {p:.2f}" for name, p in report.top)
+    belief = belief_text(report.top)
     decision = report.decision
-    if decision.action is not None:
-        what = f"{decision.action.word} ({decision.action.code})"
-    else:
-        what = f"end: {decision.outcome.value if decision.outcome else ''}"
+    what = decision_text(decision.action, decision.outcome.value if decision.outcome else None)
     notes = "".join(
         f"  [{e.kind}{' ' + str(e.detail.get('believed', '')) if e.kind == 'replan' else ''}]"
         for e in decision.events
@@ -159,15 +156,9 @@ def _print_crossroad(report: CrossroadReport) -> None:
     print(f"{report.index:>3}  {report.true_path or '?':<10} {turn:<9} {belief:<44} {what}{notes}")
 
 
-def _outcome_word(result: RunResult) -> str:
-    if result.outcome.value == "success" and not result.truly_succeeded:
-        return "wrong_place"
-    return result.outcome.value
-
-
 def _trial_json(result: RunResult) -> dict[str, object]:
     return {
-        "outcome": _outcome_word(result),
+        "outcome": result.verdict,
         "success": result.truly_succeeded,
         "crossroads": result.crossroads,
         "replans": result.replans,

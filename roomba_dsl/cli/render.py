@@ -9,6 +9,7 @@ from functools import lru_cache
 from typing import TextIO
 
 from roomba_dsl.errors import Diagnostic, DiagnosticsError, RoombaDslError, UsageError
+from roomba_dsl.map.model import Action
 
 MAX_SHOWN = 50
 
@@ -65,3 +66,15 @@ def print_error(exc: RoombaDslError) -> None:
     hint = getattr(exc, "hint", None)
     if isinstance(exc, UsageError) and hint:
         print(f"hint: {hint}", file=sys.stderr)
+
+
+def belief_text(top: Iterable[tuple[str, float]]) -> str:
+    """``d2 1.00  a1 0.00  b1 0.00``: the most likely directed paths, for live lines."""
+    return "  ".join(f"{name} {p:.2f}" for name, p in top)
+
+
+def decision_text(action: Action | None, outcome: str | None) -> str:
+    """``forward (1)`` or ``end: success``."""
+    if action is not None:
+        return f"{action.word} ({action.code})"
+    return f"end: {outcome or ''}"

@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 
 from roomba_dsl.cli.inputs import compile_mission_file
-from roomba_dsl.cli.render import print_diagnostics
+from roomba_dsl.cli.render import belief_text, decision_text, print_diagnostics
 from roomba_dsl.cli.robot_cmd import SIM_SPEED
 from roomba_dsl.errors import RobotError, UsageError
 from roomba_dsl.execute.dryrun import make_replanner
@@ -187,7 +187,7 @@ def run_command(args: argparse.Namespace) -> int:
                 on_crossroad=show.crossroad,
             )
             if log:
-                log.close(_outcome_word(result))
+                log.close(result.verdict)
     finally:
         if log:
             log.abort()  # a no-op after close(); keeps FILE.partial if the run broke
@@ -233,12 +233,6 @@ def _warn_blind(blind: Sequence[BlindCrossroad], map_name: str) -> None:
     )
 
 
-def _outcome_word(result: RunResult) -> str:
-    if result.outcome is Outcome.SUCCESS and not result.truly_succeeded:
-        return "wrong_place"
-    return result.outcome.value
-
-
 class _Display:
     """Live progress on the terminal: one line per crossroad, controller events between."""
 
@@ -269,12 +263,9 @@ class _Display:
         if self.quiet:
             return
         at_name, at_p = report.top_crossroads[0]
-        belief = "  ".join(f"{name} {p:.2f}" for name, p in report.top)
+        belief = belief_text(report.top)
         decision = report.decision
-        if decision.action is not None:
-            what = f"{decision.action.word} ({decision.action.code})"
-        else:
-            what = f"end: {decision.outcome.value if decision.outcome else ''}"
+        what = decision_text(decision.action, decision.outcome.value if decision.outcome else None)
         notes = "".join(
             f" [{e.kind}]" for e in decision.events if e.kind not in ("drive", "leg_done")
         )
@@ -290,7 +281,7 @@ class _Display:
     def summary(self, result: RunResult, log_file: str | None) -> None:
         acc = result.localization_accuracy
         print(
-            f"outcome: {_outcome_word(result)} after {result.crossroads} crossroads, "
+            f"outcome: {result.verdict} after {result.crossroads} crossroads, "
             f"{result.replans} replans, {result.localize_steps} localizing steps"
             + (f", localization accuracy {acc:.0%}" if acc is not None else "")
             + (f" ({result.detail})" if result.detail else "")
@@ -301,7 +292,7 @@ class _Display:
 
 def _run_json(result: RunResult, times_s: list[float]) -> dict[str, object]:
     return {
-        "outcome": _outcome_word(result),
+        "outcome": result.verdict,
         "success": result.truly_succeeded,
         "detail": result.detail,
         "crossroads": result.crossroads,

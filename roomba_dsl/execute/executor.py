@@ -77,6 +77,14 @@ class RunResult:
     """Odometry end versus the true end, metres (simulators only)."""
 
     @property
+    def verdict(self) -> str:
+        """The outcome's word, or ``wrong_place`` when the executor finished but the
+        (simulated) robot was not where the mission meant: the failure a user must hear."""
+        if self.outcome is Outcome.SUCCESS and not self.truly_succeeded:
+            return "wrong_place"
+        return self.outcome.value
+
+    @property
     def truly_succeeded(self) -> bool:
         """Success by the executor's account and by the truth (when known)."""
         if self.outcome is not Outcome.SUCCESS:
@@ -150,7 +158,7 @@ def execute(
             else:
                 true_paths.append(segment.true_path)
             if segment.true_path is not None:
-                reached.extend(_reached(legs, decision.leg_ends, segment.true_path, the_map))
+                reached.extend(legs_reached(legs, decision.leg_ends, segment.true_path, the_map))
             report = CrossroadReport(
                 index=state.crossroads,
                 true_path=segment.true_path,
@@ -195,7 +203,7 @@ def execute(
     )
 
 
-def _reached(
+def legs_reached(
     legs: tuple[Leg, ...], ended: tuple[int, ...], true_path: str, the_map: Map
 ) -> list[bool]:
     """For each leg that ended here: is the robot really where the leg meant it to be?"""

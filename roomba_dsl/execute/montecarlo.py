@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from roomba_dsl.execute.executor import RunResult, _reached
+from roomba_dsl.execute.executor import RunResult, legs_reached
 from roomba_dsl.execute.pilot import Belief, PilotState, decide, initial_state
 from roomba_dsl.localize.odometry import Pose
 from roomba_dsl.localize.shape import Resampled
@@ -401,7 +401,7 @@ def _run(
             trial.believed.append(belief.path)
             trial.true_paths.append(trial.driving)
             if decision.leg_ends:
-                trial.reached.extend(_reached(legs, decision.leg_ends, trial.driving, the_map))
+                trial.reached.extend(legs_reached(legs, decision.leg_ends, trial.driving, the_map))
             if decision.outcome is not None:
                 state = trial.state
                 pose = Pose(float(x[slot]), float(y[slot]), float(phi[slot]))

@@ -79,10 +79,7 @@ def summarize(results: Iterable[RunResult]) -> Summary:
     outcomes: Counter[str] = Counter()
     hits = total = 0
     for run in runs:
-        if run.outcome.value == "success" and not run.truly_succeeded:
-            outcomes["wrong_place"] += 1
-        else:
-            outcomes[run.outcome.value] += 1
+        outcomes[run.verdict] += 1
         if run.true_paths:
             hits += sum(t == b for t, b in zip(run.true_paths, run.believed_paths, strict=True))
             total += len(run.true_paths)
