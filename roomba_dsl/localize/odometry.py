@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from roomba_dsl.localize.profile import OdometryParams
+from roomba_dsl.robot.oi import encoder_delta as count_delta  # the OI owns the counter's wrap
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -37,17 +38,6 @@ class Pose:
     x_m: float
     y_m: float
     phi_rad: float
-
-
-def count_delta(now: int, prev: int) -> int:
-    """Encoder counts moved between two 16-bit readings, wrap included.
-
-    ``((now - prev + 32768) mod 65536) - 32768`` (shared/OI.md): right for signed and
-    unsigned readings and for backward wraps, as long as fewer than 32768 counts
-    (14.5 m) pass between two readings.
-    """
-    half = ENCODER_MODULUS // 2
-    return ((now - prev + half) % ENCODER_MODULUS) - half
 
 
 def count_deltas(counts: npt.ArrayLike) -> npt.NDArray[np.int64]:
