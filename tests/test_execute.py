@@ -280,3 +280,12 @@ def test_localizing_never_drives_into_a_missing_branch(warehouse_map: Map) -> No
     unsure = Belief("a1", 0.5, "A1", 0.5)
     _, decision = decide(initial_state(legs, config), legs, unsure, warehouse_map, replan, config)
     assert decision.action is Action.FORWARD
+
+
+def test_open_loop_needs_a_known_start(tmp_path: Path) -> None:
+    mission = tmp_path / "m.mission"
+    mission.write_text(
+        f'map "{Path(__file__).parent.parent / "maps" / "paper.yaml"}"\nstart unknown\ngo to C\n'
+    )
+    assert main(["dry-run", str(mission), "--open-loop"]) == 2
+    assert main(["dry-run", str(mission)]) == 0

@@ -21,7 +21,7 @@ from roomba_dsl.cli.robot_cmd import SIM_SPEED
 from roomba_dsl.errors import RobotError, UsageError
 from roomba_dsl.execute.dryrun import make_replanner
 from roomba_dsl.execute.executor import CrossroadReport, RunResult, execute
-from roomba_dsl.execute.legs import legs_from_plan
+from roomba_dsl.execute.legs import check_open_loop, legs_from_plan
 from roomba_dsl.execute.pilot import Outcome, PilotConfig
 from roomba_dsl.execute.robot import SegmentEnd
 from roomba_dsl.execute.triplog import TripLogWriter
@@ -160,6 +160,8 @@ def run_command(args: argparse.Namespace) -> int:
         from roomba_dsl.sim.virtual_roomba import default_start
 
         start = args.start or plan.start or default_start(world)
+    if args.open_loop:
+        check_open_loop(plan)
     log = TripLogWriter(args.log) if args.log else None
     show = _Display(args.json, args.verbose)
     try:

@@ -16,7 +16,7 @@ import numpy as np
 
 from roomba_dsl.errors import PlanError, UsageError
 from roomba_dsl.execute.executor import CrossroadReport, RunResult, execute
-from roomba_dsl.execute.legs import legs_from_plan
+from roomba_dsl.execute.legs import check_open_loop, legs_from_plan
 from roomba_dsl.execute.montecarlo import DEFAULT_SLOTS, auto_workers, run_trials
 from roomba_dsl.execute.pilot import Leg, PilotConfig, Replanner
 from roomba_dsl.execute.stats import Summary, summarize
@@ -76,6 +76,8 @@ class DryRun:
         perfect_turns: bool = False,
     ) -> DryRun:
         config = config or PilotConfig()
+        if open_loop or config.open_loop:
+            check_open_loop(plan)
         if open_loop != config.open_loop:
             config = replace(config, open_loop=open_loop)
         return cls(

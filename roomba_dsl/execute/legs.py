@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from roomba_dsl.errors import UsageError
 from roomba_dsl.execute.pilot import Leg, LegKind
 from roomba_dsl.map.model import Map
 from roomba_dsl.mission.model import (
@@ -14,6 +15,20 @@ from roomba_dsl.mission.model import (
     StopTask,
     WaitTask,
 )
+
+
+def check_open_loop(plan: Plan) -> None:
+    """An open-loop run drives the compiled steps blind; it needs steps from a known start.
+
+    Raises:
+        UsageError: the mission starts unknown (its route exists only after localizing).
+    """
+    if plan.localize_first:
+        raise UsageError(
+            "--open-loop needs a known start: with `start unknown` the route is planned "
+            "only after the robot has localized",
+            hint="use `start on PATH` in the mission, or drop --open-loop",
+        )
 
 
 def legs_from_plan(plan: Plan, the_map: Map) -> tuple[Leg, ...]:
