@@ -15,7 +15,8 @@ yaml, lark, serial) are translated at the edge that calls the foreign code, with
     ├── PlanError                         1  no route (goal unreachable, avoided away)
     ├── TripLogError                      1  a trip log or recording is malformed
     └── RobotError                        1  the robot or its link failed at run time
-        ├── LinkError                        the serial port vanished or cannot open
+        ├── LinkError                        the serial port vanished
+        │   └── PortError                 2  the serial port cannot be opened (I/O)
         └── ProtocolError                    the OI byte stream cannot be understood
 """
 
@@ -132,6 +133,12 @@ class RobotError(RoombaDslError):
 
 class LinkError(RobotError):
     """The serial port cannot be opened or vanished."""
+
+
+class PortError(LinkError):
+    """The serial port cannot be opened: missing, busy, refused, not a serial device."""
+
+    exit_code = 2
 
 
 class ProtocolError(RobotError):

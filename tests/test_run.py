@@ -193,7 +193,7 @@ def test_sim_only_options_need_sim() -> None:
 def test_a_port_that_does_not_exist_is_a_clear_error(tmp_path: Path) -> None:
     mission = write_mission(tmp_path, "start on d2\ndrive forward")
     run = cli(["run", mission, "--port", str(tmp_path / "ttyUSB9")])
-    assert run.code == 1
+    assert run.code == 2  # an I/O error, like a missing file
     assert "cannot open the robot's port" in run.err and "Traceback" not in run.err
 
 

@@ -32,7 +32,7 @@ from typing import NoReturn, Protocol
 
 import serial
 
-from roomba_dsl.errors import LinkError, ProtocolError
+from roomba_dsl.errors import LinkError, PortError, ProtocolError
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.oi import Frame, OIMode
 
@@ -67,7 +67,7 @@ def open_serial(url: str, read_timeout_s: float) -> SerialPort:
     """Open ``url`` at 115200 baud, 8N1, no flow control (the OI's settings).
 
     Raises:
-        LinkError: the port does not exist, is busy or cannot be configured.
+        PortError: the port does not exist, is busy or cannot be configured.
     """
     try:
         port: SerialPort = serial.serial_for_url(
@@ -82,7 +82,7 @@ def open_serial(url: str, read_timeout_s: float) -> SerialPort:
             dsrdtr=False,
         )
     except (serial.SerialException, OSError, ValueError) as exc:
-        raise LinkError(f"cannot open the robot's port {url}: {exc}") from exc
+        raise PortError(f"cannot open the robot's port {url}: {exc}") from exc
     return port
 
 
