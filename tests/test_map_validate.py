@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from roomba_dsl.cli import main
-from roomba_dsl.errors import MapError, RoombaDslError
+from roomba_dsl.errors import MapError
 from roomba_dsl.map import load as load_module
 from roomba_dsl.map.load import load_map, load_map_bytes, validate_map
 from tests.conftest import DATA, MAPS
@@ -83,10 +83,7 @@ def test_broken_input_is_a_map_error(data: bytes) -> None:
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.binary(max_size=300))
 def test_random_bytes_only_raise_our_errors(data: bytes) -> None:
-    try:
-        load_map_bytes("random.yaml", data)
-    except RoombaDslError:
-        return  # a clear, located error is the point; anything else fails the test
+    _assert_valid_or_located("random.yaml", data)
 
 
 yaml_scalars = st.one_of(
@@ -147,10 +144,17 @@ yaml_values = st.recursive(
 def test_random_yaml_documents_only_raise_our_errors(document: dict[str, object]) -> None:
     document.setdefault("version", 1)
     text = json.dumps(document)  # JSON is YAML
+    _assert_valid_or_located("random.yaml", text.encode())
+
+
+def _assert_valid_or_located(file: str, data: bytes) -> None:
+    """Either a map, or a MapError whose every diagnostic points into the file; any
+    other exception (a KeyError, a TypeError from deep inside) propagates and fails."""
     try:
-        load_map_bytes("random.yaml", text.encode())
-    except RoombaDslError:
-        return
+        load_map_bytes(file, data)
+    except MapError as exc:
+        assert exc.diagnostics
+        assert all(d.span is not None and d.span.file == file for d in exc.diagnostics)
 
 
 def test_recordings_are_placed_on_their_crossroads(tmp_path: Path) -> None:

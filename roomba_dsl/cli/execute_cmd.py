@@ -14,7 +14,7 @@ from roomba_dsl.errors import Diagnostic, MissionError, Span, UsageError
 
 if TYPE_CHECKING:
     from roomba_dsl.execute.dryrun import DryRun
-    from roomba_dsl.execute.executor import CrossroadReport, RunResult
+    from roomba_dsl.execute.executor import CrossroadReport
     from roomba_dsl.execute.stats import Summary
     from roomba_dsl.execute.triplog import TripLogWriter
 
@@ -126,7 +126,7 @@ def _single_logged(args: argparse.Namespace, run: DryRun, log: TripLogWriter | N
 
         plot_trial(run.the_map, result, args.plot, title=f"{args.mission} (seed {args.seed})")
     if args.json:
-        print(json.dumps(_trial_json(result), indent=2))
+        print(json.dumps(result.to_json(), indent=2))
     else:
         acc = result.localization_accuracy
         if result.drift_m is not None:
@@ -154,28 +154,6 @@ def _print_crossroad(report: CrossroadReport) -> None:
     )
     turn = report.true_turn or "-"
     print(f"{report.index:>3}  {report.true_path or '?':<10} {turn:<9} {belief:<44} {what}{notes}")
-
-
-def _trial_json(result: RunResult) -> dict[str, object]:
-    return {
-        "outcome": result.verdict,
-        "success": result.truly_succeeded,
-        "crossroads": result.crossroads,
-        "replans": result.replans,
-        "localize_steps": result.localize_steps,
-        "localization_accuracy": result.localization_accuracy,
-        "steps": [
-            {
-                "crossroad": r.index,
-                "true_path": r.true_path,
-                "real_turn": r.true_turn,
-                "belief": [[n, round(p, 4)] for n, p in r.top],
-                "action": r.decision.action.word if r.decision.action else None,
-                "events": [{"kind": e.kind, **e.detail} for e in r.decision.events],
-            }
-            for r in result.reports
-        ],
-    }
 
 
 class _Progress:

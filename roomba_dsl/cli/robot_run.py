@@ -194,7 +194,7 @@ def run_command(args: argparse.Namespace) -> int:
         if log:
             log.abort()  # a no-op after close(); keeps FILE.partial if the run broke
     if args.json:
-        print(json.dumps(_run_json(result, show.times_s), indent=2))
+        print(json.dumps(result.to_json(show.times_s), indent=2))
     else:
         show.summary(result, args.log)
     if result.outcome is Outcome.INTERRUPTED:
@@ -290,32 +290,6 @@ class _Display:
         )
         if log_file:
             print(f"wrote {log_file}")
-
-
-def _run_json(result: RunResult, times_s: list[float]) -> dict[str, object]:
-    return {
-        "outcome": result.verdict,
-        "success": result.truly_succeeded,
-        "detail": result.detail,
-        "crossroads": result.crossroads,
-        "replans": result.replans,
-        "localize_steps": result.localize_steps,
-        "localization_accuracy": result.localization_accuracy,
-        "steps": [
-            {
-                "crossroad": r.index,
-                "time_s": round(time_s, 3),
-                "true_path": r.true_path,
-                "real_turn": r.true_turn,
-                "belief": [[n, round(p, 4)] for n, p in r.top],
-                "at": [[n, round(p, 4)] for n, p in r.top_crossroads],
-                "action": r.decision.action.word if r.decision.action else None,
-                "obstacles": r.obstacles,
-                "events": [{"kind": e.kind, **e.detail} for e in r.decision.events],
-            }
-            for r, time_s in zip(result.reports, times_s, strict=True)
-        ],
-    }
 
 
 # -- record ----------------------------------------------------------------------------

@@ -76,6 +76,38 @@ class RunResult:
     drift_m: float | None = None
     """Odometry end versus the true end, metres (simulators only)."""
 
+    def to_json(self, times_s: list[float] | None = None) -> dict[str, object]:
+        """The run as JSON values (`dry-run --json`, `run --json`); ``times_s`` gives
+        each crossroad's robot time where a clock was kept."""
+        steps: list[dict[str, object]] = []
+        for i, r in enumerate(self.reports):
+            step: dict[str, object] = {"crossroad": r.index}
+            if times_s is not None:
+                step["time_s"] = round(times_s[i], 3)
+            step.update(
+                {
+                    "true_path": r.true_path,
+                    "real_turn": r.true_turn,
+                    "belief": [[n, round(p, 4)] for n, p in r.top],
+                    "at": [[n, round(p, 4)] for n, p in r.top_crossroads],
+                    "action": r.decision.action.word if r.decision.action else None,
+                    "obstacles": r.obstacles,
+                    "events": [{"kind": e.kind, **e.detail} for e in r.decision.events],
+                }
+            )
+            steps.append(step)
+        return {
+            "outcome": self.verdict,
+            "success": self.truly_succeeded,
+            "detail": self.detail,
+            "crossroads": self.crossroads,
+            "replans": self.replans,
+            "localize_steps": self.localize_steps,
+            "localization_accuracy": self.localization_accuracy,
+            "drift_m": self.drift_m,
+            "steps": steps,
+        }
+
     @property
     def verdict(self) -> str:
         """The outcome's word, or ``wrong_place`` when the executor finished but the
