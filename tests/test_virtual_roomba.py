@@ -14,6 +14,7 @@ from roomba_dsl.map.model import Map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim.floor import WheelCommand
 from roomba_dsl.sim.scenario import Fault, FaultKind, Scenario, load_scenario, scenario_from_bytes
 
 PAPER = str(Path(__file__).resolve().parent.parent / "maps" / "paper.yaml")
@@ -202,6 +203,28 @@ def test_served_in_a_thread_over_a_pty(paper: Map) -> None:
             os.close(fd)
     assert running.summary is not None and not running.summary.port_closed
     assert not any(t.name == "virtual-roomba" and t.is_alive() for t in threading.enumerate())
+
+
+def test_bytes_sent_before_the_stop_still_reach_the_device(paper: Map) -> None:
+    # A client's goodbye (wheels stop, Start -> Passive) written just before the owner
+    # stops the device must not be lost, or the robot is left in Full mode.
+    import os
+    import tty
+
+    dev = device(paper)
+    endpoint = vr.PtyEndpoint()
+    fd = os.open(endpoint.url, os.O_RDWR | os.O_NOCTTY)
+    try:
+        tty.setraw(fd)
+        os.write(fd, oi.encode_all([oi.START, oi.mode_command(OIMode.FULL)]))
+        os.write(fd, oi.encode_all([oi.DriveDirect(100, 100), oi.STOP_WHEELS, oi.START]))
+        stop = threading.Event()
+        stop.set()
+        vr.serve(dev, endpoint, speed=20, stop=stop)
+    finally:
+        os.close(fd)
+    assert dev.mode is OIMode.PASSIVE
+    assert dev.wheels == WheelCommand(0, 0)
 
 
 # -- scenario files ------------------------------------------------------------------

@@ -54,6 +54,8 @@ BACKLOG_FRAMES = 4
 """Faster than real time, the device waits for a reader this many frames behind."""
 MAX_BURST_TICKS = 20
 """Ticks run back to back at most before the device gives up catching up with the clock."""
+DRAIN_READS = 16
+"""Reads of client bytes at most after a stop (a goodbye is a few bytes; this bounds it)."""
 
 _DATA_LESS_TO_PASSIVE = frozenset(
     {Opcode.START, Opcode.POWER, Opcode.SPOT, Opcode.CLEAN, Opcode.MAX, Opcode.SEEK_DOCK}
@@ -606,20 +608,31 @@ def serve(
                     break
             wait = origin + (done + 1) * tick_wall_s - clock()
             _handle_client(device, endpoint, max(0.0, wait))
+        # Told to stop: what the client wrote before it let go (its goodbye: wheels
+        # stop, Start -> Passive) still reaches the device, as it would a robot's UART.
+        for _ in range(DRAIN_READS):
+            if device.closed or not _handle_client(device, endpoint, 0.0):
+                break
     finally:
         endpoint.close()
     return ServeSummary(device.time_s, clock() - start, device.frames_sent, device.closed)
 
 
-def _handle_client(device: VirtualRoomba, endpoint: Endpoint, wait_s: float) -> None:
-    """Wait up to ``wait_s`` for client bytes; hand them to the device, send its reply."""
+def _handle_client(device: VirtualRoomba, endpoint: Endpoint, wait_s: float) -> bool:
+    """Wait up to ``wait_s`` for client bytes; hand them to the device, send its reply.
+
+    Returns whether any bytes came.
+    """
     readable, _, _ = select.select([endpoint.fileno()], [], [], wait_s)
-    if readable:
-        data = endpoint.receive()
-        if data:
-            reply = device.receive(data)
-            if reply:
-                endpoint.send(reply)
+    if not readable:
+        return False
+    data = endpoint.receive()
+    if not data:
+        return False
+    reply = device.receive(data)
+    if reply:
+        endpoint.send(reply)
+    return True
 
 
 class RunningRoomba:
