@@ -236,9 +236,24 @@ id_lists = st.lists(
 ).map(tuple)
 
 
+# A frame's n is one byte: four copies of group 100 (80 bytes each) cannot be streamed.
+stream_id_lists = id_lists.filter(lambda ids: oi.frame_length(ids) - 3 <= oi.MAX_FRAME_N)
+
+
+def test_a_frame_longer_than_its_n_byte_can_say_is_refused() -> None:
+    ids = (100, 100, 100, 106)
+    with pytest.raises(ValueError, match="n is one byte"):
+        oi.StreamParser(ids)
+    values = {m: 0 for pid in ids for m in oi.members(pid)}
+    with pytest.raises(ValueError, match="n = 256"):
+        oi.encode_frame(ids, values)
+    # Replies to Query List have no n byte, so the same list is fine there.
+    assert len(oi.encode_reply(ids, values)) == oi.reply_size(ids)
+
+
 @st.composite
 def frames_and_junk(draw: st.DrawFn) -> tuple[tuple[int, ...], bytes, list[dict[int, int]]]:
-    ids = draw(id_lists)
+    ids = draw(stream_id_lists)
     frames = []
     data = b""
     for _ in range(draw(st.integers(0, 5))):

@@ -116,6 +116,15 @@ def test_stream_every_tick_and_pause(paper: Map) -> None:
     assert dev.frames_sent == 6
 
 
+def test_a_stream_too_long_for_the_baud_rate_is_not_sent(paper: Map) -> None:
+    # sim: the real robot's frames would be corrupt; the device must not fail either.
+    dev = device(paper)
+    send(dev, oi.START, oi.Stream((100, 100, 100, 106)))
+    assert dev.stream_ids == () and ticks(dev, 3) == [b"", b"", b""]
+    send(dev, oi.Stream((100,)))
+    assert dev.stream_ids == (100,) and all(ticks(dev, 3))
+
+
 def test_c2_stop_turns_the_oi_off(paper: Map) -> None:
     dev = device(paper)
     send(dev, oi.START, oi.Stream((35,)), oi.Simple(oi.Opcode.STOP))

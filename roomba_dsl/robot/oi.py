@@ -34,6 +34,8 @@ STREAM_PERIOD_S = 0.015
 """The OI sends a stream frame, and refreshes its sensors, every 15 ms."""
 MAX_FRAME_BYTES = 172
 """About what 115200 baud carries in one 15 ms period; longer frames corrupt the stream."""
+MAX_FRAME_N = 255
+"""A stream frame's ``n`` (the bytes between it and the checksum) is a single byte."""
 MM_PER_COUNT = 0.444565
 """Wheel travel per encoder count: pi * 72.0 mm / 508.8 counts."""
 WHEEL_BASE_MM = 235.0
@@ -794,13 +796,25 @@ def encode_reply(packet_ids: Sequence[int], values: Mapping[int, int]) -> bytes:
         raise ValueError(f"a packet value is out of range: {exc}") from exc
 
 
+def _stream_layout(packet_ids: Sequence[int]) -> _Layout:
+    layout = _layout(tuple(packet_ids))
+    n = layout.frame_length - 3
+    if n > MAX_FRAME_N:
+        raise ValueError(
+            f"a stream frame of packets {list(packet_ids)} would need n = {n}; "
+            f"n is one byte, so a frame carries at most {MAX_FRAME_N} (and 115200 baud "
+            f"about {MAX_FRAME_BYTES} bytes a frame in 15 ms)"
+        )
+    return layout
+
+
 def encode_frame(packet_ids: Sequence[int], values: Mapping[int, int]) -> bytes:
     """One stream frame carrying ``values`` for ``packet_ids``, checksum included.
 
     Raises:
-        ValueError: as :func:`encode_reply`.
+        ValueError: as :func:`encode_reply`, or the frame is longer than ``n`` can say.
     """
-    layout = _layout(tuple(packet_ids))
+    layout = _stream_layout(packet_ids)
     args: list[int] = [STREAM_HEADER, layout.frame_length - 3]
     try:
         for pid in packet_ids:
@@ -888,7 +902,8 @@ class StreamParser:
         packet_ids: the list the Stream command requested, in order.
         start_offset: the stream position of the first byte fed (for ``Frame.offset``).
     Raises:
-        ValueError: (on construction) an unknown packet id or an empty list.
+        ValueError: (on construction) an unknown packet id, an empty list, or a frame
+            longer than its ``n`` byte can say.
     """
 
     packet_ids: tuple[int, ...]
@@ -900,7 +915,7 @@ class StreamParser:
 
     def __post_init__(self) -> None:
         _check_ids("a stream", self.packet_ids, allow_empty=False)
-        self._layout = _layout(tuple(self.packet_ids))
+        self._layout = _stream_layout(self.packet_ids)
         self._consumed = self.start_offset
 
     @property

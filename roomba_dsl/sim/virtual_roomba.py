@@ -190,8 +190,12 @@ class VirtualRoomba:
                 # sim: unknown ids are left out of the reply.
                 return self._read_out(tuple(i for i in ids if oi.is_packet_id(i)))
             case oi.Stream(ids):
-                self._stream = tuple(i for i in ids if oi.is_packet_id(i))
-                self._streaming = bool(self._stream)
+                known = tuple(i for i in ids if oi.is_packet_id(i))
+                # sim: a frame that 115200 baud cannot carry in 15 ms is not sent; the
+                # real robot's would be corrupt, so a client sees no valid frame either way.
+                fits = bool(known) and oi.frame_length(known) <= oi.MAX_FRAME_BYTES
+                self._stream = known if fits else ()
+                self._streaming = fits
             case oi.PauseResume(resume):
                 self._streaming = resume and bool(self._stream)
         return b""
