@@ -98,6 +98,13 @@ def test_an_error_in_a_repeat_is_reported_once(paper_map: Map) -> None:
     assert [c for c, _, _ in errors(text, paper_map)] == ["E301"]
 
 
+def test_a_wrong_start_is_told_in_the_missions_own_station_names(warehouse_map: Map) -> None:
+    text = "start on s2\ngo to packing\ngo store -> workstation1\n"
+    ((code, message, _hint),) = errors(text, warehouse_map)
+    assert code == "E301"
+    assert message == "here the robot is at PK (packing), arriving on r1, not at ST (store)"
+
+
 def test_avoid_that_cuts_off_the_goal_says_so(paper_map: Map) -> None:
     ((code, message, hint),) = errors("start on d2\ngo to C avoid b, c\n", paper_map)
     assert code == "E302"

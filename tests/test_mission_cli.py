@@ -103,6 +103,17 @@ def test_map_statement_is_relative_to_the_mission(
     assert run(capsys, mission, "--actions") == (0, "1\n", "")
 
 
+def test_a_missing_map_of_the_mission_points_at_its_map_statement(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    mission = write(tmp_path, '# deliveries\nmap "../maps/p.yaml"\nstart on d2\n')
+    code, _, err = run(capsys, mission)
+    assert code == 2
+    assert f"{mission}:2:1: cannot read the mission's map '../maps/p.yaml'" in err
+    assert str(tmp_path.parent / "maps" / "p.yaml") in err  # where it looked
+    assert "mission file's folder" in err
+
+
 def test_command_line_map_wins_and_the_clash_is_reported(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:

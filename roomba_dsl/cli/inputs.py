@@ -60,7 +60,19 @@ def compile_mission_file(file: str, map_override: str | None) -> CompiledMission
                 severity=Severity.WARNING,
             )
         )
-    the_map = load_map(map_file)
+    try:
+        the_map = load_map(map_file)
+    except UsageError as exc:
+        if map_override or stmt is None:
+            raise
+        # The map came from the mission: point at the statement that named it (still
+        # an unreadable file, so still exit 2).
+        raise UsageError(
+            f"{stmt.span}: cannot read the mission's map {stmt.path!r}: {exc}",
+            hint="a relative map path is read from the mission file's folder"
+            if not os.path.isabs(stmt.path)
+            else exc.hint,
+        ) from None
     plan = compile_parsed(mission, the_map)
     return CompiledMission(plan, the_map, map_file, (*warnings, *plan.warnings))
 

@@ -605,7 +605,12 @@ class _Planner:
             self.errors.append(diag)
 
     def _where(self, path: str) -> str:
-        return f"{self.map.directed_path(path).destination} (arriving on {path})"
+        return f"{self._called(self.map.directed_path(path).destination)}, arriving on {path},"
+
+    def _called(self, crossroad: str) -> str:
+        """``ST (store)``: the crossroad with the station names a mission may use for it."""
+        names = sorted(n for n, c in self.map.stations.items() if c == crossroad)
+        return f"{crossroad} ({', '.join(names)})" if names else crossroad
 
     def _route(self, arrive_on: str, goal: Goal) -> tuple[Step, ...] | PlanError:
         key = (arrive_on, goal)
@@ -730,10 +735,14 @@ class _Planner:
                 self._lost(task, state, f"`go {task.origin} -> ...`")
                 return _At(goal.crossroad)
             if here != task.origin:
-                where = self._where(state.path) if isinstance(state, _Arriving) else str(here)
+                where = (
+                    self._where(state.path)
+                    if isinstance(state, _Arriving)
+                    else f"{self._called(str(here))},"
+                )
                 self._report(
                     "E301",
-                    f"the robot is at {where} here, not at {task.origin}",
+                    f"here the robot is at {where} not at {self._called(task.origin)}",
                     task.span,
                     f"write `go to {goal.crossroad}` to go from wherever the robot is",
                 )
@@ -790,10 +799,14 @@ class _Planner:
             else state.crossroad
         )
         if first.origin != here:
-            where = self._where(state.path) if isinstance(state, _Arriving) else here
+            where = (
+                self._where(state.path)
+                if isinstance(state, _Arriving)
+                else f"{self._called(here)},"
+            )
             self._report(
                 "E303",
-                f"{first.name} starts at {first.origin}, but the robot is at {where} here",
+                f"{first.name} starts at {first.origin}, but here the robot is at {where[:-1]}",
                 task.span,
                 f"directed paths leaving {here}: "
                 + ", ".join(d.name for d in self.map.departing(here)),
