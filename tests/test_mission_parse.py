@@ -13,7 +13,7 @@ from roomba_dsl.errors import MissionError, MissionSyntaxError, Span
 from roomba_dsl.map.model import Map
 from roomba_dsl.mission import ast
 from roomba_dsl.mission.compile import compile_mission
-from roomba_dsl.mission.parse import decode_mission, parse_mission
+from roomba_dsl.mission.parse import decode_mission, grammar_keywords, parse_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = sorted((ROOT / "examples" / "missions").glob("*.mission"))
@@ -75,6 +75,37 @@ def test_non_keywords_may_name_map_things() -> None:
     assert [s.goal.text for s in mission.statements if isinstance(s, ast.Go)] == ["left", "s"]
 
 
+def test_names_may_be_quoted_and_hold_hyphens_as_map_ids_do() -> None:
+    mission = parse_mission("go 'start' -> dock-1 via 'to', B-\ngo A->B\nfollow 'a1' a-2\n")
+    first, second, third = mission.statements
+    assert isinstance(first, ast.Go) and isinstance(second, ast.Go)
+    assert isinstance(third, ast.Follow)
+    assert first.origin is not None and first.origin.text == "start"
+    assert first.goal.text == "dock-1"
+    (via,) = first.clauses
+    assert isinstance(via, ast.Via) and [w.text for w in via.names] == ["to", "B-"]
+    # The span of a quoted name covers its quotes.
+    assert (first.origin.span.column, first.origin.span.end_column) == (4, 11)
+    assert second.origin is not None and (second.origin.text, second.goal.text) == ("A", "B")
+    assert [w.text for w in third.paths] == ["a1", "a-2"]
+
+
+def test_the_keyword_list_is_the_grammars() -> None:
+    assert grammar_keywords() == ast.KEYWORDS
+
+
+@pytest.mark.parametrize(
+    ("name", "written"),
+    [("A", "A"), ("dock-1", "dock-1"), ("start", "'start'"), ("to", "'to'"), ("1A", "'1A'")],
+)
+def test_names_are_written_back_quoted_where_the_language_needs_it(
+    name: str, written: str
+) -> None:
+    assert ast.mission_name(name) == written
+    (go,) = parse_mission(f"go to {written}\n").statements
+    assert isinstance(go, ast.Go) and go.goal.text == name
+
+
 def test_blank_lines_comments_and_crlf() -> None:
     mission = parse_mission("\n\n# c\r\nstop # bye\r\n\r\n# end")
     assert len(mission.statements) == 1
@@ -109,7 +140,10 @@ MISTAKES = [
     ("optimize\n", "expected a cost (distance, reliability or turns)", "name a cost"),
     ("turn left\n", "expected a statement", "a statement starts with"),
     ("stop\nGO to A\n", "found 'GO'", "in lower case"),
-    ("go to B-2\n", "found the character '-'", "letters, digits and '_'"),
+    ("go to B.2\n", "found the character '.'", "any other name goes in single quotes"),
+    ("go to start\n", "found 'start'", "goes in single quotes: 'start'"),
+    ("go A -> via\n", "found 'via'", "goes in single quotes: 'via'"),
+    ("  go to\n", "after 'to', found the end of the line", "name where to go"),
     ("go A ->\n", "expected a crossroad or station name after '->'", None),
 ]
 
@@ -167,6 +201,7 @@ WORDS = [
     "follow", "drive", "wait", "repeat", "stop", "{", "}", "\n", "A", "B", "C", "store",
     "d2", "a1", "c1", "b", "forward", "left", "back", "right", "5", "0", "2.5", "s", "ms",
     "distance", "turns", '"maps/paper.yaml"', "#", "-", "=>", "\t", "99999999999999999999",
+    "'to'", "'", "dock-1", "A->B", "'A", "B-",
 ]  # fmt: skip
 
 

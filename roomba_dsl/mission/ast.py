@@ -9,9 +9,27 @@ classes of :data:`Statement`.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from roomba_dsl.errors import Span
+
+KEYWORDS = frozenset(
+    {"avoid", "drive", "follow", "go", "map", "on", "optimize", "repeat", "start", "stop"}
+    | {"to", "unknown", "via", "wait"}
+)
+"""The language's reserved words: the grammar's keywords (a test holds them equal)."""
+
+_PLAIN_NAME = re.compile(r"[A-Za-z_](?:[A-Za-z0-9_]|-(?!>))*")
+"""A name that needs no quotes (the unquoted form of the grammar's NAME)."""
+
+
+def mission_name(name: str) -> str:
+    """``name`` as a mission writes it: in single quotes when it is a keyword (a station
+    called ``start``) or not a plain name."""
+    if _PLAIN_NAME.fullmatch(name) and name not in KEYWORDS:
+        return name
+    return f"'{name}'"
 
 
 @dataclass(frozen=True, slots=True)

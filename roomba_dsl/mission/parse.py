@@ -26,9 +26,15 @@ from typing import Any, cast
 
 import lark
 from lark.exceptions import LarkError, UnexpectedCharacters, UnexpectedInput, UnexpectedToken
+from lark.lexer import PatternStr
 
 from roomba_dsl.errors import Diagnostic, MissionSyntaxError, Span
 from roomba_dsl.mission import ast
+
+_NAME_SHAPE_HINT = (
+    "a name is letters, digits, '_' and '-', starting with a letter or '_'; "
+    "any other name goes in single quotes: 'name'"
+)
 
 # The common mistakes: a hint, and mistaken lines that fail where users fail.
 # match_examples picks a hint whose example stops in the same parser state as the
@@ -66,10 +72,8 @@ MISTAKES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("`wait` takes a number and a unit: `wait 5 s` (units s, ms, min)", ("wait 5\n", "wait 5")),
     ("`wait` takes a number and a unit: `wait 5 s`", ("wait s", "wait\n", "wait")),
     ("a duration is a positive number: `wait 5 s`", ("wait -5 s",)),
-    (
-        "a name is letters, digits and '_', starting with a letter",
-        ("go to A-1", "go to 1A", "go to A.B"),
-    ),
+    (_NAME_SHAPE_HINT, ("go to 1A", "go to A.B")),
+    ("name where to go: `go to C`, a crossroad or a station", ("go to\n", "go to")),
     (
         "a repeat takes a block in braces that opens on the same line: `repeat 3 { ... }`",
         ("repeat 3 drive forward", "repeat 3\n", "repeat 3"),
@@ -138,7 +142,10 @@ _NAME_WORDS = {
     "optimize": "a cost (distance, reliability or turns)",
     "wait": "a unit (s, ms or min)",
 }
-_LINE_TOKEN = re.compile(r'->|[{},]|"[^"\n]*"|[A-Za-z_][A-Za-z0-9_]*|[0-9]+(?:\.[0-9]+)?|\S')
+_NAME_TERMINALS = frozenset({"NAME"})
+_LINE_TOKEN = re.compile(
+    r'->|[{},]|"[^"\n]*"|\'[^\'\n]*\'|[A-Za-z_](?:[A-Za-z0-9_]|-(?!>))*|[0-9]+(?:\.[0-9]+)?|\S'
+)
 _EXPECTED_ORDER = ("NAME", "NUMBER", "STRING", "ARROW", "COMMA", "LBRACE", "RBRACE", "_NL", "$END")
 """Terminals in the order a message lists them; keywords go between STRING and ARROW."""
 
@@ -214,7 +221,10 @@ def _span(first: Any, last: Any) -> Span:
 
 
 def _word(token: Any) -> ast.Word:
-    return ast.Word(str(token), _span(token, token))
+    text = str(token)
+    if text.startswith("'"):  # a quoted NAME: the quotes are not part of it
+        text = text[1:-1]
+    return ast.Word(text, _span(token, token))
 
 
 def _number(token: Any) -> ast.Number:
@@ -224,7 +234,9 @@ def _number(token: Any) -> ast.Number:
 
 
 def _names(children: Sequence[Any]) -> tuple[ast.Word, ...]:
-    return tuple(_word(c) for c in children if isinstance(c, lark.Token) and c.type == "NAME")
+    return tuple(
+        _word(c) for c in children if isinstance(c, lark.Token) and c.type in _NAME_TERMINALS
+    )
 
 
 class _Builder(lark.Transformer[lark.Token, list[ast.Statement]]):
@@ -303,7 +315,30 @@ def _syntax_diagnostic(exc: UnexpectedInput, text: str, file: str) -> Diagnostic
     message = f"expected {expected}{after}, found {found}" if expected else f"unexpected {found}"
     end_column = column + max(1, len(str(getattr(exc, "token", "")) or " "))
     span = Span(file, line, column, line, end_column)
-    return Diagnostic(code, message, span, _mistake_hint(_isolated(exc, text, pos)))
+    hint = _mistake_hint(_isolated(exc, text, pos))
+    if hint is None or hint == _NAME_SHAPE_HINT:
+        hint = _keyword_as_name_hint(exc) or hint
+    return Diagnostic(code, message, span, hint)
+
+
+@cache
+def grammar_keywords() -> frozenset[str]:
+    """The keywords of the grammar as lark compiled it (``ast.KEYWORDS`` must equal it)."""
+    return frozenset(
+        str(t.pattern.value)
+        for t in _parser().terminals
+        if isinstance(t.pattern, PatternStr) and str(t.pattern.value).isalpha()
+    )
+
+
+def _keyword_as_name_hint(exc: UnexpectedInput) -> str | None:
+    """A keyword where a name belongs: most likely a map name that is a keyword."""
+    if not isinstance(exc, UnexpectedToken) or not exc.expected & _NAME_TERMINALS:
+        return None
+    word = str(exc.token)
+    if word not in ast.KEYWORDS:
+        return None
+    return f"{word!r} is a keyword; a map name that is a keyword goes in single quotes: '{word}'"
 
 
 def _state_accepts(exc: UnexpectedInput) -> set[str]:
@@ -355,10 +390,10 @@ def _expected_words(expected: set[str] | frozenset[str], context: str | None) ->
     if len(names & _STATEMENT_KEYWORDS) >= 3:
         words.append("a statement")
         names -= _STATEMENT_KEYWORDS
-    if "NAME" in names:
+    if names & _NAME_TERMINALS:
         words.append(_NAME_WORDS.get(context or "", "a name"))
     words += [_TERMINAL_WORDS[n] for n in ("NUMBER", "STRING") if n in names]
-    words += [f"'{n.lower()}'" for n in sorted(names - _TERMINAL_WORDS.keys() - {"NAME"})]
+    words += [f"'{n.lower()}'" for n in sorted(names - _TERMINAL_WORDS.keys() - _NAME_TERMINALS)]
     words += [_TERMINAL_WORDS[n] for n in _EXPECTED_ORDER[3:] if n in names]
     if len(words) <= 2:
         return " or ".join(words)
@@ -421,9 +456,17 @@ def _mistake_hint(exc: UnexpectedInput) -> str | None:
     # the state otherwise).
     examples = _char_mistakes() if isinstance(exc, UnexpectedCharacters) else MISTAKES
     try:
-        label = exc.match_examples(
-            _parser().parse, examples, use_accepts=True, token_type_match_fallback=True
-        )
+        try:
+            label = exc.match_examples(
+                _parser().parse, examples, use_accepts=True, token_type_match_fallback=True
+            )
+        except TypeError:
+            # lark 1.3 formats a ParserState with %d in the debug message it writes when
+            # an example fails in the same state with other accepts; without use_accepts
+            # that path is not taken.
+            label = exc.match_examples(
+                _parser().parse, examples, use_accepts=False, token_type_match_fallback=True
+            )
     except LarkError:  # an example that parses or fails oddly must not hide the error
         return None
     return label if isinstance(label, str) else None

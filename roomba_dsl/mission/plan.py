@@ -50,6 +50,7 @@ import numpy as np
 
 from roomba_dsl.errors import Diagnostic, MissionError, PlanError, Severity, Span
 from roomba_dsl.map.model import Action, Map, Turn
+from roomba_dsl.mission.ast import mission_name
 from roomba_dsl.mission.check import CheckedMission
 from roomba_dsl.mission.model import (
     DEFAULT_COST,
@@ -641,7 +642,8 @@ class _Planner:
                     f"no `start`: taking the robot to arrive at {task.origin} on {chosen}, "
                     "the best approach for this route",
                     task.span,
-                    f"write `start on {chosen}` (or where the robot really is) to say so",
+                    f"write `start on {mission_name(chosen)}` "
+                    "(or where the robot really is) to say so",
                 )
                 return chosen
             if isinstance(task, FollowTask):
@@ -660,7 +662,8 @@ class _Planner:
                     f"no `start`: taking the robot to arrive at {origin} on {best_p[1]}, "
                     f"the likeliest approach to {first}",
                     task.span,
-                    f"write `start on {best_p[1]}` (or where the robot really is) to say so",
+                    f"write `start on {mission_name(best_p[1])}` "
+                    "(or where the robot really is) to say so",
                 )
                 return best_p[1]
             if isinstance(task, (GoTask, DriveTask)):
@@ -744,7 +747,8 @@ class _Planner:
                     "E301",
                     f"here the robot is at {where} not at {self._called(task.origin)}",
                     task.span,
-                    f"write `go to {goal.crossroad}` to go from wherever the robot is",
+                    f"write `go to {mission_name(goal.crossroad)}` "
+                    "to go from wherever the robot is",
                 )
                 return _At(goal.crossroad)
         if isinstance(state, _At):
