@@ -11,6 +11,7 @@ import pytest
 from tests.conftest import MAPS
 
 PAPER = str(MAPS / "paper.yaml")
+TOUR = str(MAPS.parent / "examples" / "missions" / "paper-tour.mission")
 
 
 @pytest.fixture(scope="module")
@@ -46,6 +47,9 @@ CASES = [
     (["localize", "--map", PAPER, "{binary}"], 1),
     (["localize", "--map", "{yaml}", "{empty}"], 1),
     (["oi", "decode", "{folder}/missing.bin"], 2),
+    # A bad picture name is refused before the work (a million trials would time out).
+    (["dry-run", TOUR, "--trials", "1000000", "--plot", "{folder}/x.gif"], 2),
+    (["compile", TOUR, "--plot", "{folder}/x"], 2),
 ]
 
 

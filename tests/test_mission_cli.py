@@ -12,6 +12,7 @@ from roomba_dsl.cli import main
 ROOT = Path(__file__).resolve().parent.parent
 TOUR = str(ROOT / "examples" / "missions" / "paper-tour.mission")
 PAPER = str(ROOT / "maps" / "paper.yaml")
+DELIVER = str(ROOT / "examples" / "missions" / "deliver.mission")
 
 
 def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -166,3 +167,62 @@ def test_warnings_go_to_stderr(capsys: pytest.CaptureFixture[str], tmp_path: Pat
     code, out, err = run(capsys, write(tmp_path, "go A -> C\n"), "--map", PAPER, "--actions")
     assert code == 0 and out.strip()
     assert "warning[W402]" in err and "start on" in err
+
+
+# -- --plot ---------------------------------------------------------------------------
+
+
+def test_plot_draws_the_route_and_keeps_stdout_the_plan(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out = tmp_path / "deliver.png"
+    code, stdout, err = run(capsys, DELIVER, "--actions", "--plot", str(out))
+    assert (code, stdout) == (0, "2 3 4 3 2 4 3 4\n")
+    assert f"wrote {out}" in err
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_route_labels_give_each_crossroad_its_steps_waits_and_the_end() -> None:
+    from roomba_dsl.cli.inputs import compile_mission_file
+    from roomba_dsl.viz.plan_plot import route_labels
+
+    compiled = compile_mission_file(DELIVER, None)
+    labels = route_labels(compiled.plan, compiled.the_map)
+    # store -> workstation1 (wait 30 s) -> store: out on s, g, d, m and back.
+    assert labels == {
+        "ST": ["1 B", "end"],
+        "A0": ["2 L", "8 R"],
+        "B0": ["3 R", "7 L"],
+        "B1": ["4 L", "6 R"],
+        "W1": ["wait 30 s", "5 B"],
+    }
+
+
+@pytest.mark.parametrize(
+    ("out", "message"),
+    [("route.gif", "unknown picture format .gif"), ("route", "unknown picture format (none)")],
+)
+def test_a_bad_plot_file_is_refused_before_compiling(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, out: str, message: str
+) -> None:
+    # The mission is wrong too: the plot option is checked first, so exit 2, not 1.
+    mission = write(tmp_path, f'map "{PAPER}"\nstart on d2\ngo to Q\n')
+    code, stdout, err = run(capsys, mission, "--plot", str(tmp_path / out))
+    assert (code, stdout) == (2, "")
+    assert message in err and not (tmp_path / out).exists()
+
+
+def test_plot_without_matplotlib_says_how_to_get_it(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util,
+        "find_spec",
+        lambda name, *a: None if name == "matplotlib" else real(name, *a),
+    )
+    code, _, err = run(capsys, TOUR, "--plot", str(tmp_path / "x.png"))
+    assert code == 2
+    assert "--plot needs matplotlib" in err and "pip install 'roomba-dsl[plot]'" in err

@@ -98,9 +98,7 @@ def test_the_keyword_list_is_the_grammars() -> None:
     ("name", "written"),
     [("A", "A"), ("dock-1", "dock-1"), ("start", "'start'"), ("to", "'to'"), ("1A", "'1A'")],
 )
-def test_names_are_written_back_quoted_where_the_language_needs_it(
-    name: str, written: str
-) -> None:
+def test_names_are_written_back_quoted_where_the_language_needs_it(name: str, written: str) -> None:
     assert ast.mission_name(name) == written
     (go,) = parse_mission(f"go to {written}\n").statements
     assert isinstance(go, ast.Go) and go.goal.text == name

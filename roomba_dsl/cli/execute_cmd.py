@@ -68,6 +68,10 @@ def _dry_run(args: argparse.Namespace) -> int:
         raise UsageError(f"--seed {args.seed}: seeds are 0 or more")
     if args.log and args.trials > 1:
         raise UsageError("--log writes one trial's trip log", hint="drop --trials or --log")
+    if args.plot:
+        from roomba_dsl.viz import require_plotting
+
+        require_plotting("--plot", args.plot)
     compiled = compile_mission_file(args.mission, args.map)
     if not any(isinstance(task, DRIVING_TASKS) for task in compiled.plan.tasks):
         raise MissionError(

@@ -107,12 +107,11 @@ def _transitions(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    try:
-        from roomba_dsl.viz.map_plot import plot_map
-    except ImportError as exc:
-        raise UsageError(
-            "plotting needs matplotlib", hint="pip install 'roomba-dsl[plot]'"
-        ) from exc
+    from roomba_dsl.viz import require_plotting
+
+    require_plotting("map plot", args.out)
+    from roomba_dsl.viz.map_plot import plot_map
+
     the_map = load_map(args.map)
     plot_map(the_map, args.out)
     print(f"wrote {args.out}")

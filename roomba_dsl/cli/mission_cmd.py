@@ -1,10 +1,11 @@
 """Mission commands: `compile`.
 
-`roomba-dsl compile MISSION [--map MAP] [--json | --actions]` reads the mission, finds
+`roomba-dsl compile MISSION [--map MAP] [--json | --actions] [--plot FILE]` reads the mission, finds
 its map (``--map`` wins over the mission's ``map`` statement; a clash is a warning),
 compiles it and prints one line per step and the totals, the plan as JSON, or the
-paper's action-code row. Exit 0 compiled, 1 the mission (or its map) is wrong, 2 a
-file cannot be read or no map was given.
+paper's action-code row; ``--plot`` also draws the route on the map. Exit 0
+compiled, 1 the mission (or its map) is wrong, 2 a file cannot be read or no map was
+given.
 """
 
 from __future__ import annotations
@@ -50,6 +51,12 @@ def register(top: Any, groups: dict[str, Any]) -> None:
         action="store_true",
         help="print only the action codes (1 forward, 2 back, 3 left, 4 right)",
     )
+    p.add_argument(
+        "--plot",
+        metavar="FILE",
+        help="also draw the route on the map, with the step and action at each crossroad "
+        "(PNG, SVG or PDF)",
+    )
     p.set_defaults(handler=_compile)
 
 
@@ -57,6 +64,10 @@ def _compile(args: argparse.Namespace) -> int:
     # Imported here so other commands start without the planner (networkx) and lark.
     from roomba_dsl.cli.inputs import compile_mission_file
 
+    if args.plot:
+        from roomba_dsl.viz import require_plotting
+
+        require_plotting("--plot", args.plot)
     try:
         compiled = compile_mission_file(args.mission, args.map)
     except DiagnosticsError as exc:
@@ -65,6 +76,11 @@ def _compile(args: argparse.Namespace) -> int:
         print(diagnostics_json(exc.diagnostics))
         return exc.exit_code
     plan, warnings = compiled.plan, compiled.warnings
+    if args.plot:
+        from roomba_dsl.viz.plan_plot import plot_plan
+
+        plot_plan(compiled.the_map, plan, args.plot, title=args.mission)
+        print(f"wrote {args.plot}", file=sys.stderr)  # stdout stays the plan
     if args.json:
         doc = plan.to_json()
         doc["mission"] = args.mission

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import io
-import os
 
 import matplotlib
 
@@ -13,8 +12,7 @@ from matplotlib.figure import Figure
 
 from roomba_dsl.errors import UsageError
 from roomba_dsl.fileio import write_bytes_atomic
-
-FORMATS = {".png": "png", ".svg": "svg", ".pdf": "pdf"}
+from roomba_dsl.viz import picture_format
 
 
 def save_figure(figure: Figure, out: str) -> None:
@@ -23,13 +21,9 @@ def save_figure(figure: Figure, out: str) -> None:
     Raises:
         UsageError: unknown extension or unwritable path.
     """
-    ext = os.path.splitext(out)[1].lower()
-    if ext not in FORMATS:
-        raise UsageError(
-            f"{out}: unknown picture format {ext or '(none)'}", hint="use .png or .svg"
-        )
+    fmt = picture_format(out)
     buffer = io.BytesIO()
-    figure.savefig(buffer, format=FORMATS[ext], dpi=150, bbox_inches="tight")
+    figure.savefig(buffer, format=fmt, dpi=150, bbox_inches="tight")
     try:
         write_bytes_atomic(out, buffer.getvalue())
     except OSError as exc:

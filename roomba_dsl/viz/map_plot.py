@@ -99,12 +99,18 @@ def draw_map(ax: Axes, the_map: Map, *, labels: bool = True) -> None:
     ax.grid(True, alpha=0.3)
 
 
-def plot_map(the_map: Map, out: str) -> None:
-    """Draw ``the_map`` into the picture file ``out`` (.png or .svg)."""
+def map_figure(the_map: Map, min_width: float = 4.0, min_height: float = 4.0) -> Figure:
+    """A figure shaped like the map: 14 inches on its long side, 2 inches a metre at
+    most."""
     span_x = np.ptp([c.x_m for c in the_map.crossroads.values()]) + 2
     span_y = np.ptp([c.y_m for c in the_map.crossroads.values()]) + 2
     scale = min(14.0 / max(span_x, span_y), 2.0)
-    figure = Figure(figsize=(max(4.0, span_x * scale), max(4.0, span_y * scale)))
+    return Figure(figsize=(max(min_width, span_x * scale), max(min_height, span_y * scale)))
+
+
+def plot_map(the_map: Map, out: str) -> None:
+    """Draw ``the_map`` into the picture file ``out`` (.png or .svg)."""
+    figure = map_figure(the_map)
     ax = figure.add_subplot()
     draw_map(ax, the_map)
     ax.set_title(
