@@ -289,3 +289,14 @@ def test_open_loop_needs_a_known_start(tmp_path: Path) -> None:
     )
     assert main(["dry-run", str(mission), "--open-loop"]) == 2
     assert main(["dry-run", str(mission)]) == 0
+
+
+def test_dry_run_trace_shows_the_wait_where_the_robot_stands(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    deliver = Path(__file__).parent.parent / "examples" / "missions" / "deliver.mission"
+    assert main(["dry-run", str(deliver), "--seed", "0"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    # store -> workstation1, wait 30 s there, back: the wait is on the arrival at W1.
+    (at_w1,) = [line for line in lines if "[wait 30 s]" in line]
+    assert " m1 " in at_w1 and "[arrived]  [wait 30 s]" in at_w1

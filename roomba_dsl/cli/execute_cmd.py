@@ -9,7 +9,7 @@ import sys
 import time
 from typing import TYPE_CHECKING, Any
 
-from roomba_dsl.cli.render import belief_text, decision_text, print_diagnostics
+from roomba_dsl.cli.render import belief_text, decision_notes, decision_text, print_diagnostics
 from roomba_dsl.errors import Diagnostic, MissionError, Span, UsageError
 
 if TYPE_CHECKING:
@@ -151,11 +151,7 @@ def _print_crossroad(report: CrossroadReport) -> None:
     belief = belief_text(report.top)
     decision = report.decision
     what = decision_text(decision.action, decision.outcome.value if decision.outcome else None)
-    notes = "".join(
-        f"  [{e.kind}{' ' + str(e.detail.get('believed', '')) if e.kind == 'replan' else ''}]"
-        for e in decision.events
-        if e.kind not in ("drive",)
-    )
+    notes = decision_notes(decision)
     turn = report.true_turn or "-"
     print(f"{report.index:>3}  {report.true_path or '?':<10} {turn:<9} {belief:<44} {what}{notes}")
 

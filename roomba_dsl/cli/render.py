@@ -6,10 +6,13 @@ import json
 import sys
 from collections.abc import Iterable
 from functools import lru_cache
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from roomba_dsl.errors import Diagnostic, DiagnosticsError, RoombaDslError, UsageError
 from roomba_dsl.map.model import Action
+
+if TYPE_CHECKING:  # the pilot pulls in numpy; `validate` starts without it
+    from roomba_dsl.execute.pilot import Decision
 
 MAX_SHOWN = 50
 
@@ -71,6 +74,18 @@ def print_error(exc: RoombaDslError) -> None:
 def belief_text(top: Iterable[tuple[str, float]]) -> str:
     """``d2 1.00  a1 0.00  b1 0.00``: the most likely directed paths, for live lines."""
     return "  ".join(f"{name} {p:.2f}" for name, p in top)
+
+
+def decision_notes(decision: Decision) -> str:
+    """``  [arrived]  [replan e1]  [wait 30 s]``: what the pilot did at a crossroad
+    besides its action (which has its own column), then the waits it stands there."""
+    notes = [
+        f"{e.kind} {e.detail.get('believed', '')}" if e.kind in ("replan", "plan") else e.kind
+        for e in decision.events
+        if e.kind != "drive"
+    ]
+    notes += [f"wait {seconds:g} s" for seconds in decision.waits_s]
+    return "".join(f"  [{note}]" for note in notes)
 
 
 def decision_text(action: Action | None, outcome: str | None) -> str:

@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 
 from roomba_dsl.cli.inputs import compile_mission_file
-from roomba_dsl.cli.render import belief_text, decision_text, print_diagnostics
+from roomba_dsl.cli.render import belief_text, decision_notes, decision_text, print_diagnostics
 from roomba_dsl.cli.robot_cmd import SIM_SPEED
 from roomba_dsl.errors import RobotError, UsageError
 from roomba_dsl.execute.dryrun import make_replanner
@@ -268,9 +268,7 @@ class _Display:
         belief = belief_text(report.top)
         decision = report.decision
         what = decision_text(decision.action, decision.outcome.value if decision.outcome else None)
-        notes = "".join(
-            f" [{e.kind}]" for e in decision.events if e.kind not in ("drive", "leg_done")
-        )
+        notes = decision_notes(decision)
         truth = report.true_path or ""
         if report.true_turn:
             truth += f" ({report.true_turn})"
