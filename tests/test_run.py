@@ -176,6 +176,41 @@ def test_run_in_its_own_process_and_ctrl_c_stops_it(tmp_path: Path) -> None:
     assert records(log)[-1] == {"event": "end", "outcome": "interrupted"}
 
 
+def test_run_over_the_port_path_against_sim_robot_in_its_own_process(tmp_path: Path) -> None:
+    """The real robot's path: `run --port URL` with no ground truth, against a
+    `sim-robot` in another process (over TCP, as a Pi would reach a robot over Wi-Fi)."""
+    paper = str(ROOT / "maps" / "paper.yaml")
+    serve = ["sim-robot", "--map", paper, "--tcp", "127.0.0.1:0", "--start", "d2"]
+    robot = subprocess.Popen(
+        [sys.executable, "-m", "roomba_dsl", *serve, "--speed", "20", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert robot.stdout is not None
+        ready, _, _ = select.select([robot.stdout], [], [], 30)
+        assert ready, "sim-robot printed no port"
+        url = json.loads(robot.stdout.readline())["url"]
+        mission = write_mission(tmp_path, "start on d2\ndrive forward forward")
+        run = cli(["run", mission, "--port", url, "--json", "--max-segment-s", "90"], 60)
+    finally:
+        robot.send_signal(signal.SIGINT)
+        try:
+            robot.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            robot.kill()
+            robot.communicate()
+    assert run.code == 0, run.err
+    result = run.json()
+    assert result["outcome"] == "success"
+    steps = result["steps"]
+    # No ground truth over a port: the run knows where it is only from its belief.
+    assert [s["belief"][0][0] for s in steps] == ["d2", "a1", "e2"]
+    assert all(s["true_path"] is None for s in steps)
+    assert robot.returncode in (0, 130)
+
+
 def test_sim_only_options_need_sim() -> None:
     run = cli(
         [
