@@ -291,7 +291,8 @@ class Link:
             self._stop_quietly()
             raise LinkError(
                 f"{self.url}: the robot sent nothing for {self._stall_timeout_s:g} s; "
-                "is it on, awake and connected?"
+                "is it on, awake and connected? (a sleeping Roomba answers nothing "
+                "until its Clean button or the BRC pin wakes it)"
             )
         return frames
 
