@@ -25,11 +25,11 @@ from tests.conftest import MAPS, ROOT
 
 PAPER = str(MAPS / "paper.yaml")
 TOUR = str(ROOT / "examples" / "missions" / "paper-tour.mission")
-BOUND = ["--max-segment-s", "90", "--speed", "25"]
-"""No drive on the paper map takes more than a minute of robot time. At 25x real time
-(half the interactive default) the in-process virtual Roomba keeps up with the
-controller even when the test machine is busy: at 50x a loaded 2-core runner
-occasionally delivered commands late enough for the robot to overshoot a tape corner."""
+BOUND = ["--max-segment-s", "90", "--speed", "50"]
+"""No drive on the paper map takes more than a minute of robot time. 50x real time is
+the default a user gets: the virtual Roomba waits for the controller's answer to each
+frame while it drives (``vr.ANSWER_WAIT_S``), so a busy test machine slows the run
+instead of letting the robot overshoot a tape corner."""
 
 
 @contextlib.contextmanager

@@ -166,6 +166,26 @@ def test_watchdog_counts_frames_not_seconds_for_a_fast_robot() -> None:
         assert port.commands()[-1] == oi.DriveDirect(0, 0)
 
 
+def test_a_fast_virtual_robot_may_keep_a_real_robots_watchdog_window() -> None:
+    # `run --sim` at 50x: a 5 ms stall of a busy machine is not a dead link.
+    clock = Clock()
+
+    def silence() -> bytes:
+        clock.now += 0.001
+        return b""
+
+    link, port = fake_link(silence, clock, speed=50.0, watchdog_min_s=0.21, stall_timeout_s=50.0)
+    with link:
+        link.start_stream((7,))
+        link.drive(200, 200)
+        for _ in range(200):  # 200 ms wall: still waiting
+            link.poll()
+        assert port.commands()[-1] == oi.DriveDirect(200, 200)
+        for _ in range(15):  # past 210 ms: stop
+            link.poll()
+        assert port.commands()[-1] == oi.DriveDirect(0, 0)
+
+
 def test_watchdog_stops_the_wheels_on_a_stream_of_garbage() -> None:
     clock = Clock()  # the clock stands still: only bytes count
     link, port = fake_link(lambda: b"\x00" * 10, clock)

@@ -236,6 +236,80 @@ def test_bytes_sent_before_the_stop_still_reach_the_device(paper: Map) -> None:
     assert dev.wheels == WheelCommand(0, 0)
 
 
+def _served(paper: Map, speed: float) -> tuple[vr.VirtualRoomba, int, threading.Event]:
+    """A device served on a pty from a thread, and a raw client descriptor on it."""
+    import os
+    import tty
+
+    dev = device(paper, "a1")
+    endpoint = vr.PtyEndpoint()
+    fd = os.open(endpoint.url, os.O_RDWR | os.O_NOCTTY)
+    tty.setraw(fd)
+    stop = threading.Event()
+    threading.Thread(
+        target=vr.serve, args=(dev, endpoint), kwargs={"speed": speed, "stop": stop}, daemon=True
+    ).start()
+    return dev, fd, stop
+
+
+def _frames_between_answers(fd: int, answer: oi.Command, cycles: int, delay_s: float) -> list[int]:
+    """Read frames of packet 35; after each read, answer late; count frames per answer."""
+    import os
+    import select
+    import time
+
+    parser = oi.StreamParser((35,))
+    counts = []
+    for _ in range(cycles):
+        ready, _, _ = select.select([fd], [], [], 2.0)
+        assert ready, "no frame within 2 s"
+        time.sleep(delay_s)  # a client slower than one tick at this speed
+        counts.append(len(parser.feed(os.read(fd, 4096))))
+        os.write(fd, oi.encode(answer))
+    return counts
+
+
+def _frames_read_for(fd: int, seconds: float) -> int:
+    """Frames of packet 35 read, as they come, for ``seconds`` of wall time."""
+    import os
+    import select
+    import time
+
+    parser = oi.StreamParser((35,))
+    frames = 0
+    end = time.monotonic() + seconds
+    while (left := end - time.monotonic()) > 0:
+        ready, _, _ = select.select([fd], [], [], left)
+        if ready:
+            frames += len(parser.feed(os.read(fd, 4096)))
+    return frames
+
+
+def test_faster_than_real_time_a_moving_robot_waits_for_the_clients_answer(paper: Map) -> None:
+    # At 50x a tick is 0.3 ms; a client that answers each frame 5 ms late must still
+    # see about one frame per answer while the wheels turn, not the 16 a wall clock
+    # would have simulated meanwhile (the robot would drive on without its commands).
+    import os
+    import statistics
+
+    dev, fd, stop = _served(paper, speed=50)
+    try:
+        drive = oi.DriveDirect(100, 100)
+        os.write(fd, oi.encode_all([oi.START, oi.mode_command(OIMode.FULL), oi.Stream((35,))]))
+        os.write(fd, oi.encode(drive))
+        counts = _frames_between_answers(fd, drive, cycles=30, delay_s=0.005)
+        assert statistics.median(counts[5:]) <= 2, counts
+        # Stopped, it does not wait: read on without answering, and frames keep coming
+        # (a moving robot would send one per ANSWER_WAIT_S, 4 in this time).
+        os.write(fd, oi.encode(oi.STOP_WHEELS))
+        _frames_read_for(fd, 0.05)  # what was sent before the stop took effect
+        assert _frames_read_for(fd, 0.2) > 30
+    finally:
+        stop.set()
+        os.close(fd)
+    assert dev.wheels == WheelCommand(0, 0)
+
+
 # -- scenario files ------------------------------------------------------------------
 
 

@@ -32,11 +32,14 @@ from roomba_dsl.map.load import load_map
 from roomba_dsl.map.model import Map
 from roomba_dsl.map.recording import write_recording
 from roomba_dsl.robot.controller import BlindCrossroad, EventKind, blind_crossroads
-from roomba_dsl.robot.link import Link
-from roomba_dsl.robot.oi import OIMode
+from roomba_dsl.robot.link import WATCHDOG_FRAMES, Link
+from roomba_dsl.robot.oi import STREAM_PERIOD_S, OIMode
 from roomba_dsl.robot.oirobot import OIRobot, RobotEvent, Truth
 
 SIM_STALL_WALL_S = 1.0
+SIM_WATCHDOG_WALL_S = WATCHDOG_FRAMES * STREAM_PERIOD_S
+"""The virtual robot's link watchdog waits as long in wall time as a real robot's: a
+busy machine's stall is not a dead link (at 50x, 14 frames are 4 ms)."""
 """With ``--sim``, a second of wall-clock silence is a stall (not 2 robot seconds, which
 at 50x is 40 ms: a virtual robot sharing a busy machine may pause that long)."""
 
@@ -125,6 +128,7 @@ def _open_robot(
                 # Past about 80x the virtual robot falls behind the pace asked for; the
                 # watchdog then must not take its late frames for a dead link.
                 speed=min(speed, SIM_SPEED),
+                watchdog_min_s=SIM_WATCHDOG_WALL_S,
                 stall_timeout_s=max(2.0, SIM_STALL_WALL_S * speed),
             )
             truth: Truth = FloorTruth(world, lambda: device.state.pose)

@@ -108,6 +108,9 @@ class Link:
         speed: how much faster than real time the robot runs (a virtual one); scales
             the watchdog's and the stall timeout's clock.
         watchdog_frames: frame periods without a valid frame before the wheels stop.
+        watchdog_min_s: the watchdog's window in wall seconds at least, however fast
+            the robot runs (a virtual one at 50x would otherwise stop its wheels on
+            every 4 ms stall of a busy machine: a hiccup, not a dead link).
         stall_timeout_s: robot seconds without a single byte before :meth:`poll`
             raises LinkError (the robot is off, asleep or unplugged).
         read_timeout_s: how long one read may wait for the first byte.
@@ -122,6 +125,7 @@ class Link:
         opener: Opener = open_serial,
         speed: float = 1.0,
         watchdog_frames: int = WATCHDOG_FRAMES,
+        watchdog_min_s: float = 0.0,
         stall_timeout_s: float = 2.0,
         read_timeout_s: float = 0.05,
     ) -> None:
@@ -133,6 +137,7 @@ class Link:
         self._opener = opener
         self._speed = speed
         self._watchdog_frames = watchdog_frames
+        self._watchdog_min_s = watchdog_min_s
         self._stall_timeout_s = stall_timeout_s
         self._read_timeout_s = read_timeout_s
         self._port: SerialPort | None = None
@@ -342,8 +347,10 @@ class Link:
     def _watchdog(self, now: float, frame_length: int) -> None:
         if not self._moving:
             return
-        period_s = oi.STREAM_PERIOD_S / self._speed
-        late = now - self._last_frame_at >= self._watchdog_frames * period_s
+        window_s = max(
+            self._watchdog_frames * oi.STREAM_PERIOD_S / self._speed, self._watchdog_min_s
+        )
+        late = now - self._last_frame_at >= window_s
         garbled = self._bytes_since_frame >= self._watchdog_frames * frame_length
         if late or garbled:
             self._watchdog_stops += 1

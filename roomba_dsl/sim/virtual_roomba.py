@@ -54,6 +54,14 @@ BACKLOG_FRAMES = 4
 """Faster than real time, the device waits for a reader this many frames behind."""
 MAX_BURST_TICKS = 20
 """Ticks run back to back at most before the device gives up catching up with the clock."""
+ANSWER_WAIT_S = 0.1
+"""Faster than real time, a moving robot waits this long (wall time) at most for the
+client's answer to a frame before it simulates the next one."""
+MAX_OWED = 8
+"""Unanswered frames counted at most (a client that fell silent owes no more)."""
+ANSWER_PATIENCE = 3
+"""Waits that run out in a row before the device stops waiting for a client's answers
+(until it answers a frame again)."""
 DRAIN_READS = 16
 """Reads of client bytes at most after a stop (a goodbye is a few bytes; this bounds it)."""
 
@@ -114,6 +122,7 @@ class VirtualRoomba:
         self._dropped: set[int] = set()
         self.ticks = 0
         self.frames_sent = 0
+        self.commands_received = 0
         self.closed = False
         """True once a close_port fault fired: the port is gone."""
         self._values = self._packet_values(self.floor.sense(self._state, self._rng))
@@ -150,6 +159,7 @@ class VirtualRoomba:
         """Take bytes from the client; return the replies (Sensors / Query List data)."""
         out = bytearray()
         for command in self._parser.feed(data):
+            self.commands_received += 1
             out += self._handle(command)
         return bytes(out)
 
@@ -571,6 +581,15 @@ def serve(
     simulated time fall behind. Waiting is ``select`` on the port with a timeout until
     the next tick: client bytes are handled as soon as they arrive.
 
+    Faster than real time, while its wheels turn, the device does not simulate a frame
+    until the client has answered the frames before it, one command a frame (what a
+    closed loop sends), waiting up to :data:`ANSWER_WAIT_S` at a time (sim: a real
+    robot's 15 ms leave a Pi ample time to answer; at 50x a loaded machine may not
+    answer within one 0.3 ms tick, and a robot that drives on without its commands
+    overshoots the tape). A stopped robot never waits. After :data:`ANSWER_PATIENCE`
+    waits in a row without a command it stops waiting until the next command, so a
+    client that sets the wheels once and only reads costs those waits once.
+
     The endpoint is closed on return (also on KeyboardInterrupt).
     """
     if speed <= 0 or not math.isfinite(speed):
@@ -579,6 +598,8 @@ def serve(
     start = clock()
     origin = start  # wall time of tick 0; moved forward when the device waits
     done = 0
+    answers = _Answers(device)
+    stopped = WheelCommand()
     try:
         while not device.closed and not (stop is not None and stop.is_set()):
             now = clock()
@@ -602,10 +623,15 @@ def serve(
                         if throttle and endpoint.backlog() > BACKLOG_FRAMES * frame_bytes:
                             origin = clock() - done * tick_wall_s
                             break
+                    if throttle and device.wheels != stopped:
+                        # No new origin: the ticks due stay due (a burst, each one
+                        # waiting for its answer, catches up, as far as it may).
+                        answers.await_all(endpoint)
                     out = device.tick()
                     done += 1
                     if out:
                         endpoint.send(out)
+                        answers.frame_sent()
                     if device.closed:
                         break
                 if device.closed:
@@ -620,6 +646,40 @@ def serve(
     finally:
         endpoint.close()
     return ServeSummary(device.time_s, clock() - start, device.frames_sent, device.closed)
+
+
+class _Answers:
+    """Which stream frames the client has answered: one command a frame, as a closed
+    loop sends its wheel speeds after each (sim pacing faster than real time)."""
+
+    def __init__(self, device: VirtualRoomba) -> None:
+        self._device = device
+        self._heard = device.commands_received
+        self.owed = 0
+        """Frames sent that no command has answered yet (at most MAX_OWED)."""
+        self.patience = 0
+        """Waits still granted; none before the client's first command."""
+
+    def frame_sent(self) -> None:
+        self._update()
+        self.owed = min(self.owed + 1, MAX_OWED)
+
+    def await_all(self, endpoint: Endpoint) -> None:
+        """Wait until every frame sent is answered, or the patience runs out."""
+        self._update()
+        while self.owed and self.patience:
+            before = self._heard
+            _handle_client(self._device, endpoint, ANSWER_WAIT_S)
+            self._update()
+            if self._heard == before:  # no command within the wait
+                self.patience -= 1
+
+    def _update(self) -> None:
+        new = self._device.commands_received - self._heard
+        if new:
+            self._heard += new
+            self.owed = max(0, self.owed - new)
+            self.patience = ANSWER_PATIENCE
 
 
 def _handle_client(device: VirtualRoomba, endpoint: Endpoint, wait_s: float) -> bool:
