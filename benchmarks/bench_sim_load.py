@@ -18,6 +18,7 @@ import argparse
 import collections
 import contextlib
 import io
+import json
 import multiprocessing
 import statistics
 import sys
@@ -59,9 +60,11 @@ def main(argv: list[str] | None = None) -> int:
             out = io.StringIO()
             with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
                 cli_main(["run", args.mission, "--sim", "--json"])
-            text = out.getvalue()
-            outcome = text[text.find('"outcome": "') + 12 :].split('"', 1)[0]
-            outcomes[outcome or "no result"] += 1
+            try:
+                outcome = str(json.loads(out.getvalue())["outcome"])
+            except (ValueError, KeyError):  # an error before the run: no result printed
+                outcome = "no result"
+            outcomes[outcome] += 1
     finally:
         for hog in hogs:
             hog.terminate()

@@ -142,6 +142,7 @@ MISTAKES = [
     ("go to start\n", "found 'start'", "goes in single quotes: 'start'"),
     ("go A -> via\n", "found 'via'", "goes in single quotes: 'via'"),
     ("  go to\n", "after 'to', found the end of the line", "name where to go"),
+    ("follow a1 'b2\n", 'found the character "\'"', "ends with a quote"),
     ("go A ->\n", "expected a crossroad or station name after '->'", None),
 ]
 

@@ -115,6 +115,14 @@ MISTAKES: tuple[tuple[str, tuple[str, ...]], ...] = (
         ("goto A", "stop\ngoto A", "repeat 2 {\ngoto A\n}", "repeat 2 { goto A }", "Go to A", "1"),
     ),
 )
+# An unclosed quote fails in the lexer; only character errors get these (in a
+# parser state shared with token errors they would shadow the keyword hint).
+QUOTE_MISTAKES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    (
+        "a quoted name ends with a quote on the same line: `go to 'start'`",
+        ("go to 'A\n", "go A -> 'C\n", "start on 'd2\n", "follow 'd1\n", "follow d1 'c1\n"),
+    ),
+)
 
 _TERMINAL_WORDS = {
     "NUMBER": "a number",
@@ -475,7 +483,7 @@ def _mistake_hint(exc: UnexpectedInput) -> str | None:
 @cache
 def _char_mistakes() -> tuple[tuple[str, tuple[str, ...]], ...]:
     out = []
-    for hint, examples in MISTAKES:
+    for hint, examples in (*MISTAKES, *QUOTE_MISTAKES):
         kept = []
         for example in examples:
             try:

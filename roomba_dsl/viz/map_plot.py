@@ -7,6 +7,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from roomba_dsl.map.model import Map
+from roomba_dsl.sim.floor import point_along
 from roomba_dsl.viz.figure import save_figure
 
 LABEL_LIMIT = 400
@@ -18,24 +19,19 @@ def draw_map(ax: Axes, the_map: Map, *, labels: bool = True) -> None:
     crossroads = the_map.crossroads
     labels = labels and len(crossroads) <= LABEL_LIMIT
     for path in the_map.paths.values():
-        line = np.asarray(the_map.directed_paths[f"{path.name}1"].geometry)
+        forward = the_map.directed_paths[f"{path.name}1"]
+        line = np.asarray(forward.geometry)
         ax.plot(line[:, 0], line[:, 1], color="0.55", lw=2.2, solid_capstyle="round", zorder=1)
         if not labels:
             continue
         # Arrow and name 40% along direction 1 (the middle of a loop is a corner).
-        seg = np.diff(line, axis=0)
-        lengths = np.hypot(seg[:, 0], seg[:, 1])
-        half = lengths.sum() * 0.4
-        i = int(np.searchsorted(np.cumsum(lengths), half))
-        i = min(i, len(seg) - 1)
-        before = lengths[:i].sum()
-        frac = (half - before) / lengths[i] if lengths[i] else 0.0
-        mid = line[i] + frac * seg[i]
-        direction = seg[i] / (lengths[i] or 1.0)
+        pose = point_along(forward.geometry, 0.4 * forward.length_m)
+        mid = np.array([pose.x_m, pose.y_m])
+        direction = np.array([np.cos(pose.heading_rad), np.sin(pose.heading_rad)])
         ax.annotate(
             "",
-            xy=mid + 0.12 * direction,
-            xytext=mid - 0.12 * direction,
+            xy=tuple(mid + 0.12 * direction),
+            xytext=tuple(mid - 0.12 * direction),
             arrowprops={"arrowstyle": "-|>", "color": "tab:blue", "lw": 1.5},
             zorder=3,
         )

@@ -8,6 +8,7 @@ from matplotlib import colormaps
 
 from roomba_dsl.map.model import Map
 from roomba_dsl.mission.model import EventKind, Plan, Step
+from roomba_dsl.sim.floor import point_along
 from roomba_dsl.viz.figure import save_figure
 from roomba_dsl.viz.map_plot import draw_map, map_figure
 
@@ -70,10 +71,11 @@ def plot_plan(the_map: Map, plan: Plan, out: str, *, title: str) -> None:
             )
     if route:
         # On the paths, not on the crossroads, whose names they would hide.
-        first = _point_along(the_map.directed_paths[route[0]].geometry, 0.3)
-        last = _point_along(the_map.directed_paths[route[-1]].geometry, 0.85)
-        ax.plot(*first, marker="o", ms=9, color=shades(0.15), zorder=8, label="start")
-        ax.plot(*last, marker="s", ms=9, color=shades(0.85), zorder=8, label="end")
+        first, last = the_map.directed_paths[route[0]], the_map.directed_paths[route[-1]]
+        start = point_along(first.geometry, 0.3 * first.length_m)
+        end = point_along(last.geometry, 0.85 * last.length_m)
+        ax.plot(start.x_m, start.y_m, "o", ms=9, color=shades(0.15), zorder=8, label="start")
+        ax.plot(end.x_m, end.y_m, "s", ms=9, color=shades(0.85), zorder=8, label="end")
         ax.legend(loc="best", fontsize=8)
     if len(plan.steps) <= STEP_LABEL_LIMIT:
         for crossroad, texts in route_labels(plan, the_map).items():
@@ -99,12 +101,3 @@ def plot_plan(the_map: Map, plan: Plan, out: str, *, title: str) -> None:
         fontsize=9,
     )
     save_figure(figure, out)
-
-
-def _point_along(geometry: object, fraction: float) -> tuple[float, float]:
-    """The point ``fraction`` of the way along a polyline, by arc length."""
-    line = np.asarray(geometry, dtype=float)
-    lengths = np.hypot(*np.diff(line, axis=0).T)
-    at = np.concatenate([[0.0], np.cumsum(lengths)])
-    target = fraction * at[-1]
-    return float(np.interp(target, at, line[:, 0])), float(np.interp(target, at, line[:, 1]))
