@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 from roomba_dsl.cli import main
+from roomba_dsl.contract import Robot, Segment, SegmentEnd
 from roomba_dsl.errors import RobotError
 from roomba_dsl.execute.dryrun import DryRun
 from roomba_dsl.execute.events import PilotEventKind
 from roomba_dsl.execute.executor import execute
 from roomba_dsl.execute.pilot import Outcome
-from roomba_dsl.execute.robot import Robot, Segment, SegmentEnd
 from roomba_dsl.execute.triplog import TripLogWriter
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.localize.triplog import read_trip_log

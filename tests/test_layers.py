@@ -3,7 +3,10 @@
 Read from the source (every ``import``, including those under ``TYPE_CHECKING`` and
 inside functions: a lazy import is still a dependency). The rooms, top to bottom:
 
-    cli > viz, lsp > execute > sim, robot > localize > mission > map > errors, fileio
+    cli > viz, lsp > execute > sim, robot > localize > mission > map, contract > errors, fileio
+
+(``contract``, the Robot protocol that ``execute`` drives and ``sim`` and ``robot``
+implement, reads only the Map's ``Action`` and ``Turn``.)
 
 A room may import a lower one, and rooms of one rank may import each other one way
 (the virtual Roomba in ``sim`` speaks ``robot``'s Open Interface), never both ways.
@@ -32,17 +35,14 @@ RANKS = {
     "localize": 3,
     "mission": 2,
     "map": 1,
+    "contract": 1,
     "errors": 0,
     "fileio": 0,
     "": 0,  # the package itself: its version
 }
 """Each room's rank: a module may import rooms of its rank or below."""
 
-KNOWN_UPWARD = {
-    # The Robot contract (Segment, SegmentEnd) lives above its implementations.
-    ("roomba_dsl.robot.oirobot", "roomba_dsl.execute.robot"),
-    ("roomba_dsl.sim.topological", "roomba_dsl.execute.robot"),
-}
+KNOWN_UPWARD: set[tuple[str, str]] = set()
 """Imports of a higher room, as (importer, imported): to be emptied."""
 
 KNOWN_CYCLES = {

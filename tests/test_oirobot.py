@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from roomba_dsl.cli.inputs import compile_mission_file
+from roomba_dsl.contract import SegmentEnd
 from roomba_dsl.errors import RobotError
 from roomba_dsl.execute.dryrun import make_replanner
 from roomba_dsl.execute.executor import execute
 from roomba_dsl.execute.legs import legs_from_plan
-from roomba_dsl.execute.robot import SegmentEnd
 from roomba_dsl.localize.bayes import Localizer
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.localize.shape import path_length

@@ -24,12 +24,12 @@ from roomba_dsl.cli.render import (
 )
 from roomba_dsl.cli.robot_cmd import SIM_SPEED
 from roomba_dsl.cli.stop_signals import StopSignals
+from roomba_dsl.contract import SegmentEnd
 from roomba_dsl.errors import RobotError, UsageError
 from roomba_dsl.execute.dryrun import make_replanner
 from roomba_dsl.execute.executor import CrossroadReport, RunResult, execute
 from roomba_dsl.execute.legs import check_open_loop, legs_from_plan
 from roomba_dsl.execute.pilot import PilotConfig
-from roomba_dsl.execute.robot import SegmentEnd
 from roomba_dsl.execute.triplog import TripLogWriter, check_log_path
 from roomba_dsl.localize.bayes import Localizer
 from roomba_dsl.localize.profile import RobotProfile, load_profile

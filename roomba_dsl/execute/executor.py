@@ -18,6 +18,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from roomba_dsl.contract import Robot, Segment, SegmentEnd
 from roomba_dsl.execute.pilot import (
     Belief,
     Decision,
@@ -28,7 +29,6 @@ from roomba_dsl.execute.pilot import (
     Replanner,
 )
 from roomba_dsl.execute.result import CrossroadReport, RunResult
-from roomba_dsl.execute.robot import Robot, Segment, SegmentEnd
 from roomba_dsl.execute.step import Trip, crossroad
 from roomba_dsl.execute.triplog import TripLogWriter
 from roomba_dsl.localize.bayes import Localizer

@@ -32,8 +32,8 @@ from types import TracebackType
 
 import numpy as np
 
+from roomba_dsl.contract import Segment, SegmentEnd
 from roomba_dsl.errors import LinkError, RobotError
-from roomba_dsl.execute.robot import Segment, SegmentEnd
 from roomba_dsl.localize.odometry import Pose, samples_from_counts
 from roomba_dsl.localize.profile import RobotProfile
 from roomba_dsl.map.model import Action, Turn
@@ -66,7 +66,7 @@ class RobotEvent:
 
 
 class OIRobot:
-    """A Robot (see :class:`roomba_dsl.execute.robot.Robot`) over a :class:`Link`.
+    """A Robot (see :class:`roomba_dsl.contract.Robot`) over a :class:`Link`.
 
     Args:
         link: an unconnected link (``connect`` connects it).

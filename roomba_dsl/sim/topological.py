@@ -16,8 +16,8 @@ import math
 
 import numpy as np
 
+from roomba_dsl.contract import Segment, SegmentEnd
 from roomba_dsl.errors import RobotError
-from roomba_dsl.execute.robot import Segment, SegmentEnd
 from roomba_dsl.localize.odometry import Pose
 from roomba_dsl.localize.profile import RobotProfile
 from roomba_dsl.map.model import Action, Exit, Map, Turn

@@ -3,6 +3,8 @@
 A Robot is anything that can follow the line to the next crossroad, perform a turn
 action there, and stop: the topological simulator, the OI robot on a virtual Roomba,
 or a real Roomba 521. The executor owns every decision; a Robot only acts and reports.
+The contract lives below ``execute``, ``sim`` and ``robot``, so the implementations
+need not import the room that drives them.
 """
 
 from __future__ import annotations
