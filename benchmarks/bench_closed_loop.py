@@ -33,7 +33,6 @@ from pathlib import Path
 
 import numpy as np
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.execute.dryrun import DryRun
 from roomba_dsl.execute.pilot import initial_state
 from roomba_dsl.localize.profile import load_profile
@@ -41,6 +40,7 @@ from roomba_dsl.map.generate import generate_grid
 from roomba_dsl.map.load import map_from_document
 from roomba_dsl.map.model import Map
 from roomba_dsl.mission.compile import compile_mission
+from roomba_dsl.mission.load import compile_mission_file
 from roomba_dsl.mission.model import GoTask, Plan
 from roomba_dsl.mission.policy import (
     GoPolicy,

@@ -15,9 +15,9 @@ import argparse
 import time
 from pathlib import Path
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.execute.dryrun import DryRun
 from roomba_dsl.localize.profile import load_profile
+from roomba_dsl.mission.load import compile_mission_file
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = ("paper-rounds.mission", "paper-table3.mission", "deliver.mission")

@@ -25,9 +25,9 @@ import sys
 import time
 from pathlib import Path
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.execute.dryrun import DryRun
 from roomba_dsl.localize.profile import load_profile
+from roomba_dsl.mission.load import compile_mission_file
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION = ROOT / "examples" / "missions" / "paper-table3.mission"

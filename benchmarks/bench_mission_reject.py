@@ -17,8 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.errors import DiagnosticsError
+from roomba_dsl.mission.load import compile_mission_file
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -20,12 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.execute.dryrun import make_replanner
 from roomba_dsl.execute.executor import execute
 from roomba_dsl.execute.legs import legs_from_plan
 from roomba_dsl.localize.bayes import Localizer
 from roomba_dsl.localize.profile import load_profile
+from roomba_dsl.mission.load import compile_mission_file
 from roomba_dsl.sim.lockstep import lockstep_robot
 from roomba_dsl.sim.scenario import Scenario
 from roomba_dsl.sim.virtual_roomba import default_start

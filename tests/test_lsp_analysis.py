@@ -9,7 +9,6 @@ from pathlib import Path
 
 import pytest
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.errors import DiagnosticsError
 from roomba_dsl.lsp.analysis import analyze, carried_over, check_text
 from roomba_dsl.lsp.complete import ItemKind, complete
@@ -21,6 +20,7 @@ from roomba_dsl.lsp.tokens import Kind, tokenize
 from roomba_dsl.map.load import load_map_bytes, validate_map
 from roomba_dsl.map.model import Map
 from roomba_dsl.mission import ast
+from roomba_dsl.mission.load import compile_mission_file
 from roomba_dsl.mission.parse import parse_mission
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -16,11 +16,11 @@ import pytest_lsp
 from lsprotocol import types as lsp
 from pytest_lsp import ClientServerConfig, LanguageClient
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.errors import DiagnosticsError
 from roomba_dsl.lsp.format import format_mission
 from roomba_dsl.map.load import load_map
 from roomba_dsl.mission.compile import compile_mission
+from roomba_dsl.mission.load import compile_mission_file
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = sorted((ROOT / "examples" / "missions").glob("*.mission"))

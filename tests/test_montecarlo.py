@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.execute.dryrun import DryRun
 from roomba_dsl.execute.pool import auto_workers, run_lockstep, run_trials
 from roomba_dsl.execute.result import RunResult
 from roomba_dsl.execute.stats import summarize
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.map.model import Action, Map
+from roomba_dsl.mission.load import compile_mission_file
 from roomba_dsl.mission.model import DRIVING_TASKS, Goal, Step
 from roomba_dsl.sim.noise import NoiseModel
 from roomba_dsl.sim.topological import TurnModel

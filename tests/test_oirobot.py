@@ -12,7 +12,6 @@ import math
 import numpy as np
 import pytest
 
-from roomba_dsl.cli.inputs import compile_mission_file
 from roomba_dsl.contract import SegmentEnd
 from roomba_dsl.errors import RobotError
 from roomba_dsl.execute.dryrun import make_replanner
@@ -22,6 +21,7 @@ from roomba_dsl.localize.bayes import Localizer
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.localize.shape import path_length
 from roomba_dsl.map.model import Action, Map
+from roomba_dsl.mission.load import compile_mission_file
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.controller import EventKind
 from roomba_dsl.robot.oi import OIMode

@@ -134,8 +134,8 @@ def _fmt_one(file: str, args: argparse.Namespace) -> _Result:
 
 
 def _read(file: str) -> str:
-    from roomba_dsl.cli.inputs import read_mission_text
     from roomba_dsl.lsp.toolchain import decode_mission
+    from roomba_dsl.mission.load import read_mission_text
     from roomba_dsl.mission.parse import MAX_MISSION_BYTES
 
     if file != STDIN:

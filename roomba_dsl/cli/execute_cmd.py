@@ -82,9 +82,9 @@ def register(top: Any, groups: dict[str, Any]) -> None:
 def _dry_run(args: argparse.Namespace) -> int:
     # Imported here: every other command starts faster without the planner, the
     # filter and the simulator (lark and numpy are most of the start-up).
-    from roomba_dsl.cli.inputs import compile_mission_file
     from roomba_dsl.execute.dryrun import DryRun
     from roomba_dsl.localize.profile import load_profile
+    from roomba_dsl.mission.load import compile_mission_file
     from roomba_dsl.mission.model import DRIVING_TASKS
     from roomba_dsl.sim.noise import NoiseModel
 

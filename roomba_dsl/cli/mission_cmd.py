@@ -79,7 +79,7 @@ def register(top: Any, groups: dict[str, Any]) -> None:
 
 def _compile(args: argparse.Namespace) -> int:
     # Imported here so other commands start without the planner (numpy) and lark.
-    from roomba_dsl.cli.inputs import compile_mission_file
+    from roomba_dsl.mission.load import compile_mission_file
 
     if args.plot:
         from roomba_dsl.viz import require_plotting

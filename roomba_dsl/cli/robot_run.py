@@ -14,7 +14,6 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 
-from roomba_dsl.cli.inputs import CompiledMission, compile_mission_file
 from roomba_dsl.cli.render import (
     belief_text,
     decision_notes,
@@ -37,6 +36,7 @@ from roomba_dsl.localize.shape import path_length
 from roomba_dsl.map.load import load_map
 from roomba_dsl.map.model import Map
 from roomba_dsl.map.recording import write_recording
+from roomba_dsl.mission.load import CompiledMission, compile_mission_file
 from roomba_dsl.robot.controller import BlindCrossroad, EventKind, blind_crossroads
 from roomba_dsl.robot.link import WATCHDOG_FRAMES, Link
 from roomba_dsl.robot.oi import STREAM_PERIOD_S, OIMode

@@ -9,7 +9,9 @@
   directed-path graph, ``plan_route`` for replanning a goal;
 - :mod:`~roomba_dsl.mission.plan`: tasks ▶ Plan, ``continue_plan`` for replanning the rest;
 - :mod:`~roomba_dsl.mission.model`: Plan, Step, Goal, tasks, events, costs;
-- :mod:`~roomba_dsl.mission.compile`: ``compile_mission(text, map, file=...)``.
+- :mod:`~roomba_dsl.mission.compile`: ``compile_mission(text, map, file=...)``;
+- :mod:`~roomba_dsl.mission.load`: ``compile_mission_file(file, map_override)``, a mission
+  file and its map read and compiled (``--map`` wins, with warning W401).
 
 The language reference is docs/missions.md.
 """

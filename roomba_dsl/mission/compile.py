@@ -1,9 +1,9 @@
 """The mission compiler: text ▶ parse ▶ check ▶ plan ▶ :class:`~roomba_dsl.mission.model.Plan`.
 
-Each stage takes values and returns new ones; nothing here reads files (the CLI reads
-the mission and the map and passes them in). Syntax errors stop at the first
-(:class:`~roomba_dsl.errors.MissionSyntaxError`); every semantic problem, the
-checker's and the planner's, is raised together in one
+Each stage takes values and returns new ones; nothing here reads files
+(:mod:`~roomba_dsl.mission.load` reads the mission and the map and passes them in).
+Syntax errors stop at the first (:class:`~roomba_dsl.errors.MissionSyntaxError`);
+every semantic problem, the checker's and the planner's, is raised together in one
 :class:`~roomba_dsl.errors.MissionError`, sorted by place.
 
 A mission without ``start`` starts where its first ``go A -> ...`` or ``follow``

@@ -1,4 +1,9 @@
-"""Reading a mission and its map from the command line (shared by compile, dry-run, run)."""
+"""Reading a mission file and its map, and compiling one against the other.
+
+The file edge of the mission compiler (:mod:`roomba_dsl.mission.compile` takes text
+and a Map and reads nothing): ``compile``, ``dry-run``, ``run``, the tests and the
+benchmarks read a mission the same way here.
+"""
 
 from __future__ import annotations
 
