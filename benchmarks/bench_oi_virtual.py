@@ -29,6 +29,7 @@ from roomba_dsl.map.load import load_map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.link import SENSOR_PACKETS, Link
 from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim.pace import FAST_SPEED
 
 ROOT = Path(__file__).resolve().parent.parent
 MAP = str(ROOT / "maps" / "paper.yaml")
@@ -60,7 +61,7 @@ def pty_speed(seconds: float, pace: float | None) -> float:
         assert proc.stdout is not None
         url = proc.stdout.readline().strip()
         frames = round(seconds / vr.PERIOD_S)
-        with Link(url, speed=pace or vr.FAST_SPEED) as link:
+        with Link(url, speed=pace or FAST_SPEED) as link:
             link.start_stream(SENSOR_PACKETS)
             count = 0
             start = time.perf_counter()

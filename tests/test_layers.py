@@ -45,9 +45,7 @@ RANKS = {
 KNOWN_UPWARD: set[tuple[str, str]] = set()
 """Imports of a higher room, as (importer, imported): to be emptied."""
 
-KNOWN_CYCLES = {
-    frozenset({"roomba_dsl.cli.robot_cmd", "roomba_dsl.cli.robot_run"}),
-}
+KNOWN_CYCLES: set[frozenset[str]] = set()
 """Modules that import each other (each set one circle): to be emptied."""
 
 

@@ -8,7 +8,6 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
-from dataclasses import replace
 from types import FrameType
 from typing import Any, TextIO
 
@@ -17,6 +16,7 @@ from roomba_dsl.errors import ProtocolError, UsageError
 from roomba_dsl.fileio import read_input_chunks
 from roomba_dsl.robot import capture as captures
 from roomba_dsl.robot import oi
+from roomba_dsl.sim.pace import FAST_SPEED
 
 MAX_DECODE_BYTES = 10**15
 
@@ -55,7 +55,7 @@ def register(top: Any, groups: dict[str, Any]) -> None:
         help="simulated time per wall time (above 0, at most 1e6)",
     )
     pace.add_argument(
-        "--fast", action="store_true", help="run 50x faster than real time (for tests)"
+        "--fast", action="store_true", help=f"run {FAST_SPEED:g}x faster than real time (for tests)"
     )
     sim.add_argument("--json", action="store_true", help="print the port as a JSON object")
     sim.set_defaults(handler=_sim_robot)
@@ -101,16 +101,14 @@ def _parse_tcp(text: str) -> tuple[str, int]:
 def _sim_robot(args: argparse.Namespace) -> int:
     from roomba_dsl.map.load import load_map
     from roomba_dsl.sim import virtual_roomba as vr
-    from roomba_dsl.sim.scenario import Scenario, load_scenario
+    from roomba_dsl.sim.scenario import scenario_for_run
 
     tcp = _parse_tcp(args.tcp) if args.tcp else None
     world = load_map(args.map)
-    scenario = load_scenario(args.scenario, world) if args.scenario else Scenario()
-    if args.seed is not None:
-        scenario = replace(scenario, seed=args.seed)
+    scenario = scenario_for_run(args.scenario, world, args.seed)
     device = vr.build_device(world, args.start or vr.default_start(world), scenario)
     endpoint: vr.Endpoint = vr.TcpEndpoint(*tcp) if tcp else vr.PtyEndpoint()
-    speed = vr.FAST_SPEED if args.fast else args.speed
+    speed = FAST_SPEED if args.fast else args.speed
 
     def announce(url: str) -> None:
         if args.json:

@@ -12,9 +12,7 @@ import argparse
 from typing import Any
 
 from roomba_dsl.cli.args import OUTPUT_FILE, SEED, SPEED_FACTOR, FloatRange
-
-SIM_SPEED = 50.0
-"""``--sim`` runs the virtual Roomba this many times faster than real time by default."""
+from roomba_dsl.sim.pace import FAST_SPEED
 
 
 def register(top: Any, groups: dict[str, Any]) -> None:
@@ -87,7 +85,7 @@ def _robot_arguments(p: argparse.ArgumentParser, *, start: bool = True) -> None:
         "--speed",
         type=SPEED_FACTOR,
         metavar="X",
-        help=f"--sim: simulated time per wall time (default {SIM_SPEED:g}; 1 is real time)",
+        help=f"--sim: simulated time per wall time (default {FAST_SPEED:g}; 1 is real time)",
     )
     p.add_argument(
         "--mode",

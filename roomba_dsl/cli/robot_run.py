@@ -11,8 +11,7 @@ import contextlib
 import json
 import os
 import sys
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Sequence
 
 from roomba_dsl.cli.render import (
     belief_text,
@@ -21,16 +20,19 @@ from roomba_dsl.cli.render import (
     print_diagnostics,
     warn_kept_partial,
 )
-from roomba_dsl.cli.robot_cmd import SIM_SPEED
 from roomba_dsl.cli.stop_signals import StopSignals
-from roomba_dsl.contract import SegmentEnd
-from roomba_dsl.errors import RobotError, UsageError
-from roomba_dsl.execute.dryrun import make_replanner
-from roomba_dsl.execute.executor import CrossroadReport, RunResult, execute
-from roomba_dsl.execute.legs import check_open_loop, legs_from_plan
-from roomba_dsl.execute.pilot import PilotConfig
+from roomba_dsl.errors import UsageError
+from roomba_dsl.execute.executor import CrossroadReport, RunResult
+from roomba_dsl.execute.legs import check_open_loop
+from roomba_dsl.execute.session import (
+    Connection,
+    RobotRun,
+    VirtualFloor,
+    connect,
+    record,
+    recording_start,
+)
 from roomba_dsl.execute.triplog import TripLogWriter, check_log_path
-from roomba_dsl.localize.bayes import Localizer
 from roomba_dsl.localize.profile import RobotProfile, load_profile
 from roomba_dsl.localize.shape import path_length
 from roomba_dsl.map.load import load_map
@@ -38,22 +40,14 @@ from roomba_dsl.map.model import Map
 from roomba_dsl.map.recording import write_recording
 from roomba_dsl.mission.load import CompiledMission, compile_mission_file
 from roomba_dsl.robot.controller import BlindCrossroad, EventKind, blind_crossroads
-from roomba_dsl.robot.link import WATCHDOG_FRAMES, Link
-from roomba_dsl.robot.oi import STREAM_PERIOD_S, OIMode
-from roomba_dsl.robot.oirobot import OIRobot, RobotEvent, Truth
-
-SIM_FRAME_TIMEOUT_WALL_S = 1.0
-"""With ``--sim``, a second of wall-clock time without a valid frame ends the run at
-least (not the profile's 2 robot seconds, which at 50x are 40 ms: a virtual robot
-sharing a busy machine may pause that long)."""
-SIM_WATCHDOG_WALL_S = WATCHDOG_FRAMES * STREAM_PERIOD_S
-"""The virtual robot's link watchdog waits as long in wall time as a real robot's: a
-busy machine's stall is not a dead link (at 50x, 14 frames are 4 ms)."""
+from roomba_dsl.robot.oi import OIMode
+from roomba_dsl.robot.oirobot import OIRobot, RobotEvent
+from roomba_dsl.sim.pace import FAST_SPEED
+from roomba_dsl.sim.scenario import scenario_for_run
+from roomba_dsl.sim.virtual_roomba import default_start
 
 MAX_BLIND_SHOWN = 10
 """Crossroads named in the warning about those the line follower cannot see."""
-SIM_SWITCH_INTERVAL_S = 0.0005
-"""Thread hand-over interval while the virtual Roomba runs in this process."""
 
 _QUIET_EVENTS = frozenset(
     {
@@ -71,14 +65,6 @@ a search that finds the line at once is how a centred robot checks it is on it).
 # -- connecting --------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
-class _Connection:
-    """An open robot and what to say about it."""
-
-    robot: OIRobot
-    description: str
-
-
 def _check_sim_options(args: argparse.Namespace) -> None:
     if args.sim:
         return
@@ -89,61 +75,27 @@ def _check_sim_options(args: argparse.Namespace) -> None:
             )
 
 
-@contextlib.contextmanager
-def _open_robot(
-    args: argparse.Namespace,
-    world: Map | None,
-    start: str | None,
-    profile: RobotProfile,
-    on_event: Callable[[RobotEvent], None] | None,
-) -> Iterator[_Connection]:
-    """Connect to the robot (starting the virtual one first for --sim); always closes
-    it again: wheels stopped, robot in Passive, the virtual one's thread ended."""
-    mode = OIMode.SAFE if args.mode == "safe" else OIMode.FULL
+def _robot_at(
+    args: argparse.Namespace, the_map: Map | None, start: str | None
+) -> str | VirtualFloor:
+    """The port --port names, or the virtual Roomba --sim starts on ``the_map`` at
+    ``start`` (default: the first path leaving the first crossroad)."""
     if not args.sim:
-        link = Link(args.port, mode=mode, frame_timeout_s=profile.link.frame_timeout_s)
-        robot = OIRobot(link, profile, on_event=on_event, max_segment_s=args.max_segment_s)
-        with robot:
-            yield _Connection(robot, f"{args.port}, {mode.name.title()} mode")
-        return
+        return str(args.port)
+    assert the_map is not None
+    scenario = scenario_for_run(args.scenario, the_map, args.seed)
+    speed = FAST_SPEED if args.speed is None else args.speed
+    return VirtualFloor(the_map, start or default_start(the_map), scenario, speed)
 
-    from roomba_dsl.sim import virtual_roomba as vr
-    from roomba_dsl.sim.scenario import Scenario, load_scenario
-    from roomba_dsl.sim.truth import FloorTruth
 
-    assert world is not None and start is not None
-    scenario = load_scenario(args.scenario, world) if args.scenario else Scenario()
-    if args.seed is not None:
-        scenario = replace(scenario, seed=args.seed)
-    speed = SIM_SPEED if args.speed is None else args.speed
-    device = vr.build_device(world, start, scenario)
-    # The virtual Roomba's thread and the controller share the interpreter: at 50x, the
-    # default 5 ms hand-over between threads would be 17 frames of command latency.
-    switch_s = sys.getswitchinterval()
-    sys.setswitchinterval(min(switch_s, SIM_SWITCH_INTERVAL_S))
-    try:
-        with vr.start_in_thread(device, speed=speed) as running:
-            link = Link(
-                running.url,
-                mode=mode,
-                # Past about 80x the virtual robot falls behind the pace asked for; the
-                # watchdog then must not take its late frames for a dead link.
-                speed=min(speed, SIM_SPEED),
-                watchdog_min_s=SIM_WATCHDOG_WALL_S,
-                frame_timeout_s=max(profile.link.frame_timeout_s, SIM_FRAME_TIMEOUT_WALL_S * speed),
-            )
-            truth: Truth = FloorTruth(world, lambda: device.state.pose)
-            robot = OIRobot(
-                link, profile, on_event=on_event, max_segment_s=args.max_segment_s, truth=truth
-            )
-            with robot:
-                yield _Connection(
-                    robot,
-                    f"the virtual Roomba on {running.url} ({speed:g}x real time, "
-                    f"starting at {start}), {mode.name.title()} mode",
-                )
-    finally:
-        sys.setswitchinterval(switch_s)
+def _connect(
+    args: argparse.Namespace,
+    where: str | VirtualFloor,
+    profile: RobotProfile,
+    on_event: Callable[[RobotEvent], None],
+) -> contextlib.AbstractContextManager[Connection]:
+    mode = OIMode.SAFE if args.mode == "safe" else OIMode.FULL
+    return connect(where, profile, mode=mode, on_event=on_event, max_segment_s=args.max_segment_s)
 
 
 # -- run -----------------------------------------------------------------------------------
@@ -157,21 +109,16 @@ def run_command(args: argparse.Namespace) -> int:
     compiled = compile_mission_file(args.mission, args.map)
     if not args.json:
         print_diagnostics(compiled.warnings)
-    world = compiled.the_map
-    if not args.json and not _sim_floor_marked(args, world):
-        _warn_blind(blind_crossroads(world), world.name)
-    plan = compiled.plan
+    the_map, plan = compiled.the_map, compiled.plan
+    where = _robot_at(args, the_map, args.start or plan.start)
+    if not args.json and not _floor_marked(where):
+        _warn_blind(blind_crossroads(the_map), the_map.name)
     profile = load_profile(args.profile)
-    start = None
-    if args.sim:
-        from roomba_dsl.sim.virtual_roomba import default_start
-
-        start = args.start or plan.start or default_start(world)
     if args.open_loop:
         check_open_loop(plan)
     show = _Display(args.json, args.verbose)
     with StopSignals() as stop:
-        result = _drive_mission(args, compiled, start, profile, show, stop)
+        result = _drive_mission(args, compiled, where, profile, show, stop)
     try:
         if args.json:
             print(json.dumps(result.to_json(show.times_s), indent=2))
@@ -189,7 +136,7 @@ def run_command(args: argparse.Namespace) -> int:
 def _drive_mission(
     args: argparse.Namespace,
     compiled: CompiledMission,
-    start: str | None,
+    where: str | VirtualFloor,
     profile: RobotProfile,
     show: _Display,
     stop: StopSignals,
@@ -198,36 +145,13 @@ def _drive_mission(
 
     The log is opened once the robot answers: a robot that cannot be reached leaves no
     file behind (and no stale ``.partial`` for the next run to keep)."""
-    plan, world = compiled.plan, compiled.the_map
-    # Before connecting: the filter's bank may take a while, and nothing drives meanwhile.
-    legs = legs_from_plan(plan, world)
-    localizer = Localizer.build(world, profile)
-    replan = make_replanner(world)
-    with _open_robot(args, world, start, profile, show.event) as conn:
+    run = RobotRun.prepare(args.mission, compiled, profile, open_loop=args.open_loop)
+    with _connect(args, where, profile, show.event) as conn:
         show.robot = conn.robot
         log = _open_log(args.log) if args.log else None
         try:
-            if log:
-                log.event(
-                    "run",
-                    mission=args.mission,
-                    map=compiled.map_file,
-                    robot=conn.description,
-                    start=plan.start,
-                )
-                log.flush()
-            show.header(args.mission, world.name, conn.description)
-            result = execute(
-                legs,
-                world,
-                conn.robot,
-                localizer,
-                replan,
-                start=plan.start,
-                config=PilotConfig(open_loop=args.open_loop),
-                log=log,
-                on_crossroad=show.crossroad,
-            )
+            show.header(args.mission, run.the_map.name, conn.description)
+            result = run.drive(conn, log=log, on_crossroad=show.crossroad)
             stop.hold()  # the wheels are stopped; a late signal must not cost the log its end
             if log:
                 log.close(result.verdict)
@@ -243,15 +167,9 @@ def _open_log(path: str) -> TripLogWriter:
     return log
 
 
-def _sim_floor_marked(args: argparse.Namespace, world: Map) -> bool:
-    """True for --sim with the virtual floor's crossroad marks (the default)."""
-    if not args.sim:
-        return False
-    if not args.scenario:
-        return True
-    from roomba_dsl.sim.scenario import load_scenario
-
-    return load_scenario(args.scenario, world).floor.mark_length_m > 0
+def _floor_marked(where: str | VirtualFloor) -> bool:
+    """True for the virtual floor with its crossroad marks (the default)."""
+    return isinstance(where, VirtualFloor) and where.marked
 
 
 def _warn_blind(blind: Sequence[BlindCrossroad], map_name: str) -> None:
@@ -337,37 +255,27 @@ class _Display:
 def record_command(args: argparse.Namespace) -> int:
     """`roomba-dsl record`."""
     _check_sim_options(args)
-    world: Map | None = None
+    the_map: Map | None = None
     start = None
     if args.map:
-        world = load_map(args.map)
-        if args.path not in world.directed_paths:
-            raise UsageError(
-                f"{args.path}: no directed path of that name in map {world.name!r}",
-                hint="directed paths: " + ", ".join(sorted(world.directed_paths)),
-            )
-        departs = world.directed_paths[args.path].departs
-        start = f"{departs.crossroad}:{departs.branch.name}"
-        arrives = world.directed_paths[args.path].destination
-        if not args.json and not _sim_floor_marked(args, world):
-            _warn_blind([b for b in blind_crossroads(world) if b.crossroad == arrives], world.name)
+        the_map = load_map(args.map)
+        start = recording_start(the_map, args.path)
     elif args.sim:
         raise UsageError("record --sim needs --map: the virtual floor is made from the map")
+    where = _robot_at(args, the_map, start)
+    if the_map is not None and not args.json and not _floor_marked(where):
+        arrives = the_map.directed_paths[args.path].destination
+        blind = [b for b in blind_crossroads(the_map) if b.crossroad == arrives]
+        _warn_blind(blind, the_map.name)
     _check_out_path(args.out)
     profile = load_profile(args.profile)
     show = _Display(args.json, verbose=False)
     # A stop signal raises StopRequest out of the drive; main gives it 130, 143 or 129.
-    with StopSignals(), _open_robot(args, world, start, profile, show.event) as conn:
+    with StopSignals(), _connect(args, where, profile, show.event) as conn:
         if not args.json:
             print(f"recording {args.path}: {conn.description}")
             sys.stdout.flush()
-        segment = conn.robot.drive_to_crossroad()
-    if segment.end is not SegmentEnd.CROSSROAD:
-        raise RobotError(
-            f"recording {args.path} stopped before a crossroad: {segment.end.value}"
-            + (f" ({segment.detail})" if segment.detail else "")
-            + "; nothing written"
-        )
+        segment = record(conn.robot, args.path)
     samples = segment.samples
     try:
         write_recording(args.out, samples)

@@ -124,6 +124,17 @@ def load_scenario(file: str, world: Map) -> Scenario:
     return scenario_from_bytes(file, data, world)
 
 
+def scenario_for_run(file: str | None, world: Map, seed: int | None = None) -> Scenario:
+    """The scenario of a virtual run: ``file``'s (the default without one), its seed
+    replaced by ``seed`` if given (``--seed`` wins over the file's).
+
+    Raises:
+        UsageError, ScenarioError: as :func:`load_scenario`.
+    """
+    scenario = load_scenario(file, world) if file else DEFAULT_SCENARIO
+    return scenario if seed is None else replace(scenario, seed=seed)
+
+
 def scenario_from_bytes(file: str, data: bytes, world: Map) -> Scenario:
     """Like :func:`load_scenario` for bytes already read."""
     if not any(line.strip() and not line.lstrip().startswith(b"#") for line in data.splitlines()):

@@ -47,13 +47,10 @@ from roomba_dsl.map.model import Map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.oi import OIMode, Opcode
 from roomba_dsl.sim.floor import Floor, FloorState, Pose, Reading, WheelCommand, start_pose
+from roomba_dsl.sim.pace import MAX_SPEED
 from roomba_dsl.sim.scenario import DEFAULT_SCENARIO, MAX_SEED, Fault, FaultKind, Scenario
 
 PERIOD_S = oi.STREAM_PERIOD_S
-FAST_SPEED = 50.0
-MAX_SPEED = 1e6
-"""Served time scales (simulated seconds per wall second) are above 0 and below this."""
-"""``--fast``: simulated time runs 50 times faster than the wall clock."""
 BACKLOG_FRAMES = 4
 """Faster than real time, the device waits for a reader this many frames behind."""
 MAX_BURST_TICKS = 20
