@@ -42,3 +42,13 @@ localization:
 
 link:
   frame_timeout_s: 2.0            # no valid stream frame this long (silence or garbage): stop, link error
+
+marks:
+  stripe_m: 0.02                  # each stripe along the line: ~7 frames under a front sensor at 0.2 m/s
+  gap_m: 0.03                     # floor between stripes: ~10 frames, wider than the sensor spot
+  offset_m: 0.20                  # crossroad centre to the nearest stripe: clear of the crossing line
+  across_m: 0.16                  # across the line: front sensors (+-0.035 m) covered 3.5 cm off centre, side ones (+-0.13 m) 4 cm clear
+  max_stripes: 4                  # a mark of 4 stripes is 0.37 m before the crossroad
+  miss_p: 0.02                    # a mark not seen (read 0)
+  miscount_p: 0.02                # one stripe more or fewer
+  false_p: 0.002                  # a 1 read where there is no mark

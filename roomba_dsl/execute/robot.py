@@ -48,6 +48,9 @@ class Segment:
             simulator does); never used for decisions, only logged and scored.
         true_turn: the turn really taken at the crossroad the segment began at (sim only).
         detail: a human-readable note on a fault.
+        stripes: the stripes of the tape mark read just before the crossroad reached
+            (0: none seen); None when the robot did not read marks (an old log, a
+            simulator without marks): then it is no evidence.
     """
 
     samples: npt.NDArray[np.float64]
@@ -56,6 +59,7 @@ class Segment:
     true_path: str | None = None
     true_turn: Turn | None = None
     detail: str = ""
+    stripes: int | None = None
 
 
 class Robot(Protocol):

@@ -25,6 +25,7 @@ from typing import Any
 
 from roomba_dsl.errors import Diagnostic, ProfileError, Span, UsageError
 from roomba_dsl.fileio import read_input_bytes, write_text_atomic
+from roomba_dsl.map.model import StripeLayout
 from roomba_dsl.map.schema import Schema, SchemaCodes, check_schema
 from roomba_dsl.map.yamlio import Located, load_yaml
 
@@ -105,6 +106,36 @@ class LinkParams:
 
 
 @dataclass(frozen=True, slots=True)
+class MarkParams:
+    """Tape marks (docs/maps.md, "Tape marks"): how they are laid, and how well the
+    controller reads them (the likelihood in :mod:`roomba_dsl.localize.marks`)."""
+
+    stripe_m: float
+    """Each stripe's length along the line."""
+    gap_m: float
+    """Bare floor between two stripes of a mark."""
+    offset_m: float
+    """From the crossroad's centre back to the nearest stripe."""
+    across_m: float
+    """Each stripe's length across the line: under both front sensors, short of the side ones."""
+    max_stripes: int
+    """The most stripes a mark may have (the controller's count is clipped to it)."""
+    miss_p: float
+    """A mark not seen at all: read as 0."""
+    miscount_p: float
+    """A mark read one stripe more or one fewer (half each)."""
+    false_p: float
+    """A 1 read where there is no mark."""
+
+    @property
+    def layout(self) -> StripeLayout:
+        """The geometry the map loader checks marks against."""
+        return StripeLayout(
+            self.stripe_m, self.gap_m, self.offset_m, self.across_m, self.max_stripes
+        )
+
+
+@dataclass(frozen=True, slots=True)
 class RobotProfile:
     """A robot's constants; build it with :func:`load_profile`."""
 
@@ -113,6 +144,7 @@ class RobotProfile:
     controller: ControllerParams
     localization: LocalizationParams
     link: LinkParams
+    marks: MarkParams
 
 
 _SECTIONS: dict[str, type[Any]] = {
@@ -120,6 +152,7 @@ _SECTIONS: dict[str, type[Any]] = {
     "controller": ControllerParams,
     "localization": LocalizationParams,
     "link": LinkParams,
+    "marks": MarkParams,
 }
 
 

@@ -74,6 +74,7 @@ class Reliabilities:
             reliability=table_of(self.table),
             reliability_overrides=overrides,
             stations=the_map.stations,
+            arrival_marks=the_map.arrival_marks,
         )
 
 

@@ -15,6 +15,13 @@ Semantic codes:
     M211 geometry cannot be derived   M212 recording missing or malformed
     M213 reverse-transition table names an unknown directed path
     M214 two crossroads at one position
+    M215 a tape mark of more stripes than the robot reads (the profile's marks.max_stripes)
+    M216 a crossroad mark and a path-end mark on the same arrival
+    M217 the marks at the two ends of a path overlap (the path is too short for both)
+    M218 a mark's stripes need more than the path's length
+
+A mark is checked against a :class:`~roomba_dsl.map.model.StripeLayout` (the profile's
+``marks`` geometry; by default the packaged Roomba 521's).
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from roomba_dsl.errors import Diagnostic, MapError, RoombaDslError, Span, did_yo
 from roomba_dsl.fileio import read_input_bytes
 from roomba_dsl.map.fastpath import fast_document
 from roomba_dsl.map.model import (
+    DEFAULT_STRIPES,
     PAPER_RELIABILITY,
     Action,
     Branch,
@@ -38,6 +46,7 @@ from roomba_dsl.map.model import (
     Path,
     Point,
     ReliabilityTable,
+    StripeLayout,
     Turn,
     freeze_table,
 )
@@ -57,31 +66,31 @@ HEADING_PROBE_M = 0.2
 SUM_TOLERANCE = 1e-6
 
 
-def load_map(file: str) -> Map:
-    """Read, check and build the map in ``file``.
+def load_map(file: str, stripes: StripeLayout = DEFAULT_STRIPES) -> Map:
+    """Read, check and build the map in ``file`` (its marks against ``stripes``).
 
     Raises:
         UsageError: the file cannot be read.
         MapError: the map is wrong; carries every diagnostic found.
     """
     data = read_input_bytes(file, "map file", limit=MAX_BYTES + 1)
-    return load_map_bytes(file, data)
+    return load_map_bytes(file, data, stripes)
 
 
-def load_map_bytes(file: str, data: bytes) -> Map:
+def load_map_bytes(file: str, data: bytes, stripes: StripeLayout = DEFAULT_STRIPES) -> Map:
     """Like :func:`load_map` for bytes already read (``file`` names them in diagnostics)."""
     # The fast path reads a plainly laid out, schema-valid file without YAML nodes; any
     # problem it or the checks meet is found again, with spans, by the exact pass.
     document = fast_document(data)
     if document is not None:
         try:
-            return _Checker(Located(file, document, {}, {})).build()
+            return _Checker(Located(file, document, {}, {}), stripes).build()
         except MapError:
             pass
-    return load_map_exact(file, data)
+    return load_map_exact(file, data, stripes)
 
 
-def load_map_exact(file: str, data: bytes) -> Map:
+def load_map_exact(file: str, data: bytes, stripes: StripeLayout = DEFAULT_STRIPES) -> Map:
     """The exact located pass alone: what the fast path falls back to (same Map, and
     the diagnostics, with spans). For tests and benchmarks."""
     from roomba_dsl.map.schema import check_schema  # jsonschema: the fast path needs none
@@ -92,10 +101,12 @@ def load_map_exact(file: str, data: bytes) -> Map:
     diagnostics = check_schema(located)
     if diagnostics:
         raise MapError(diagnostics)
-    return _Checker(located).build()
+    return _Checker(located, stripes).build()
 
 
-def map_from_document(document: Mapping[str, Any], file: str = "<generated>") -> Map:
+def map_from_document(
+    document: Mapping[str, Any], file: str = "<generated>", stripes: StripeLayout = DEFAULT_STRIPES
+) -> Map:
     """Build a map from an in-memory document (generated maps); same checks, no spans."""
     from roomba_dsl.map.schema import check_schema
 
@@ -103,17 +114,17 @@ def map_from_document(document: Mapping[str, Any], file: str = "<generated>") ->
     diagnostics = check_schema(located)
     if diagnostics:
         raise MapError(diagnostics)
-    return _Checker(located).build()
+    return _Checker(located, stripes).build()
 
 
-def validate_map(file: str) -> list[Diagnostic]:
+def validate_map(file: str, stripes: StripeLayout = DEFAULT_STRIPES) -> list[Diagnostic]:
     """Every problem of the map file as diagnostics (empty when it is valid).
 
     Raises:
         UsageError: the file cannot be read at all.
     """
     try:
-        load_map(file)
+        load_map(file, stripes)
     except MapError as exc:
         return list(exc.diagnostics)
     return []
@@ -122,8 +133,9 @@ def validate_map(file: str) -> list[Diagnostic]:
 class _Checker:
     """Semantic checks over schema-valid values; collects diagnostics as it goes."""
 
-    def __init__(self, located: Located) -> None:
+    def __init__(self, located: Located, stripes: StripeLayout) -> None:
         self.loc = located
+        self.stripes = stripes
         self.doc: dict[str, Any] = located.value
         self.diags: list[Diagnostic] = []
         self.links: list[tuple[str, str]] = []
@@ -149,6 +161,7 @@ class _Checker:
         )
         overrides = self._overrides(reliability)
         geometry = self._geometry(crossroads, paths)
+        marks = self._marks(paths, geometry)
         self._reachable(crossroads)
         if self.diags:
             raise MapError(self.diags)
@@ -163,6 +176,7 @@ class _Checker:
                 reliability=reliability,
                 reliability_overrides=overrides,
                 stations=stations,
+                arrival_marks=marks,
             )
         except ValueError as exc:  # guarded by the checks above; kept as a clear error
             raise MapError([Diagnostic("M202", str(exc), Span(self.loc.file, 1, 1))]) from exc
@@ -434,7 +448,7 @@ class _Checker:
         where: KeyPath,
         recorded: bool,
     ) -> None:
-        length = sum(math.dist(a, b) for a, b in itertools.pairwise(line))
+        length = _length_m(line)
         for label, point, crossroad, tol in (
             ("starts", line[0], dep, END_TOLERANCE_M),
             (
@@ -469,6 +483,99 @@ class _Checker:
                     where,
                     "E is 0 deg (+x), N 90, W 180, S 270; check the branch or the points' order",
                 )
+
+    # -- tape marks --------------------------------------------------------------
+
+    def _marks(
+        self, paths: Mapping[str, Path], geometry: Mapping[str, tuple[Point, ...]]
+    ) -> dict[str, int]:
+        """Stripes per marked directed path, from crossroad marks and path-end marks."""
+        by_crossroad: dict[str, int] = {}
+        for name, raw in self.doc["crossroads"].items():
+            spot: KeyPath = ("crossroads", name, "mark")
+            if "mark" in raw and self._readable(f"crossroad {name!r}", int(raw["mark"]), spot):
+                by_crossroad[name] = int(raw["mark"])
+        marks: dict[str, int] = {}
+        where: dict[str, KeyPath] = {}
+        for name, path in paths.items():
+            raw = self.doc["paths"][name].get("marks", {})
+            # `to`: before the `to` end, seen driving x1; `from`: seen driving x2.
+            for side, direction, end in (("to", 1, path.end), ("from", 2, path.start)):
+                dname = f"{name}{direction}"
+                here = by_crossroad.get(end.crossroad)
+                if here is not None:
+                    marks[dname] = here
+                    where[dname] = ("crossroads", end.crossroad, "mark")
+                if side not in raw:
+                    continue
+                at: KeyPath = ("paths", name, "marks", side)
+                if here is not None:
+                    self.error(
+                        "M216",
+                        f"path {name!r}: its `{side}` end at {end.crossroad} is marked twice: "
+                        f"crossroad {end.crossroad} has a mark of its own ({here} stripes)",
+                        at,
+                        "a robot reads one mark before a crossroad: keep the crossroad's mark "
+                        "or this one",
+                    )
+                elif self._readable(f"path {name!r}", int(raw[side]), at):
+                    marks[dname] = int(raw[side])
+                    where[dname] = at
+        self._mark_room(paths, geometry, marks, where)
+        return marks
+
+    def _readable(self, owner: str, count: int, at: KeyPath) -> bool:
+        most = self.stripes.max_stripes
+        if count <= most:
+            return True
+        self.error(
+            "M215",
+            f"{owner}: a mark of {count} stripes, but the robot counts at most {most}",
+            at,
+            f"use 1 to {most} stripes (the robot profile's marks.max_stripes)",
+        )
+        return False
+
+    def _mark_room(
+        self,
+        paths: Mapping[str, Path],
+        geometry: Mapping[str, tuple[Point, ...]],
+        marks: Mapping[str, int],
+        where: Mapping[str, KeyPath],
+    ) -> None:
+        """Each mark fits on its path (M218), and the two ends' marks apart (M217)."""
+        layout = self.stripes
+        for name in paths:
+            zones: list[float] = []
+            for dname in (f"{name}1", f"{name}2"):
+                if dname not in marks or dname not in geometry:
+                    continue
+                length = _length_m(geometry[dname])
+                zone = layout.zone_m(marks[dname])
+                if zone > length:
+                    self.error(
+                        "M218",
+                        f"{dname}: its mark of {marks[dname]} stripes needs {zone:.2f} m before "
+                        f"the crossroad, but the path is {length:.2f} m long",
+                        where[dname],
+                        "use fewer stripes, or mark a longer path",
+                    )
+                else:
+                    zones.append(zone)
+            if len(zones) == 2:
+                length = _length_m(geometry[f"{name}1"])
+                # The gap keeps the two stripe groups apart for the controller's count.
+                room = zones[0] + zones[1] + layout.offset_m
+                if room > length:
+                    self.error(
+                        "M217",
+                        f"path {name!r}: the marks at its two ends need {room:.2f} m "
+                        f"(with {layout.offset_m:.2f} m between them), but it is "
+                        f"{length:.2f} m long",
+                        where[f"{name}1"],
+                        "a robot would count the two marks as one: use fewer stripes, or "
+                        "mark only one end",
+                    )
 
     def _reachable(self, crossroads: Mapping[str, Crossroad]) -> None:
         if len(crossroads) < 2 or any(d.code == "M201" for d in self.diags):
@@ -545,6 +652,10 @@ def _direction(path: str, directed: str) -> int | None:
     if directed == f"{path}2":
         return 2
     return None
+
+
+def _length_m(line: tuple[Point, ...]) -> float:
+    return sum(math.dist(a, b) for a, b in itertools.pairwise(line))
 
 
 def _same_position(crossroads: Mapping[str, Crossroad], path: Path) -> bool:

@@ -356,6 +356,40 @@ class ExitShape:
     """The turn each departing path gives, in the departing paths' branch order."""
 
 
+@dataclass(frozen=True, slots=True)
+class StripeLayout:
+    """How tape marks are laid: the robot profile's ``marks`` geometry (defaults: the
+    packaged Roomba 521 profile's, which a test keeps equal).
+
+    A mark of ``n`` stripes lies on the arriving line, its nearest stripe ``offset_m``
+    before the crossroad's centre; each stripe is ``stripe_m`` along the line and
+    ``across_m`` across it, ``gap_m`` apart.
+    """
+
+    stripe_m: float = 0.02
+    gap_m: float = 0.03
+    offset_m: float = 0.20
+    across_m: float = 0.16
+    max_stripes: int = 4
+    """The most stripes the controller reads; a larger count is an error (M215)."""
+
+    def zone_m(self, stripes: int) -> float:
+        """How far before the crossroad's centre a mark of ``stripes`` begins."""
+        return self.offset_m + stripes * self.stripe_m + (stripes - 1) * self.gap_m
+
+    def stripe_spans_m(self, stripes: int) -> tuple[tuple[float, float], ...]:
+        """Each stripe's (far, near) distance before the crossroad centre, nearest last."""
+        pitch = self.stripe_m + self.gap_m
+        return tuple(
+            (self.offset_m + i * pitch + self.stripe_m, self.offset_m + i * pitch)
+            for i in reversed(range(stripes))
+        )
+
+
+DEFAULT_STRIPES = StripeLayout()
+"""The packaged profile's mark layout: what a map is checked against by default."""
+
+
 @dataclass(frozen=True)
 class Map:
     """The whole map: one frozen model read by every stage.
@@ -373,6 +407,8 @@ class Map:
     _departing: Mapping[str, tuple[DirectedPath, ...]] = field(repr=False)
     _arriving: Mapping[str, tuple[DirectedPath, ...]] = field(repr=False)
     _by_branch: Mapping[tuple[str, Branch], DirectedPath] = field(repr=False)
+    arrival_marks: Mapping[str, int] = field(default_factory=lambda: MappingProxyType({}))
+    """Stripes before the crossroad a directed path arrives at, for the marked ones."""
     # Memo of exits(): simulators and filters ask the same questions millions of times.
     _exits_memo: dict[tuple[str, Action], tuple[Exit, ...]] = field(
         default_factory=dict, repr=False, compare=False
@@ -394,11 +430,13 @@ class Map:
         reliability: ReliabilityTable = PAPER_RELIABILITY,
         reliability_overrides: Mapping[str, ReliabilityTable] | None = None,
         stations: Mapping[str, str] | None = None,
+        arrival_marks: Mapping[str, int] | None = None,
     ) -> Map:
         """Assemble a map from checked parts.
 
         Args:
             geometry: reference polyline per directed path name (``a1``, ``a2``...).
+            arrival_marks: stripes seen arriving on a directed path (marked ones only).
         Raises:
             ValueError: a branch end is used twice or geometry is missing; the
                 loader checks these first and reports them as diagnostics.
@@ -435,6 +473,7 @@ class Map:
             _departing=MappingProxyType(departing),
             _arriving=MappingProxyType({c: tuple(v) for c, v in arriving.items()}),
             _by_branch=MappingProxyType(by_branch),
+            arrival_marks=MappingProxyType(dict(arrival_marks or {})),
         )
 
     # -- lookups ---------------------------------------------------------------
@@ -442,6 +481,10 @@ class Map:
     def directed_path(self, name: str) -> DirectedPath:
         """The directed path called ``name``; KeyError if there is none."""
         return self.directed_paths[name]
+
+    def arrival_mark(self, directed: str) -> int:
+        """The stripes of the tape mark seen arriving on ``directed`` (0: no mark)."""
+        return self.arrival_marks.get(directed, 0)
 
     def departing(self, crossroad: str) -> tuple[DirectedPath, ...]:
         """Directed paths that leave ``crossroad``, in branch order E, N, W, S."""

@@ -11,7 +11,8 @@ The layout is what ``map generate``, ``map build`` and hand-written maps use:
 - block mappings (``key:`` with the value on the line or nested below it, deeper);
 - block sequences (``- item``, indented or level with their key), whose items are
   scalars or one-line flow mappings;
-- one-line flow mappings ``{key: value, key: value}`` of scalars;
+- one-line flow mappings ``{key: value, key: value}`` of scalars and of such mappings
+  (``{from: A.E, to: B.W, marks: {to: 2}}``);
 - comments on their own line or after a value (`` #``), blank lines.
 
 Scalars are read only where PyYAML's YAML 1.1 rules give an unmistakable answer:
@@ -170,13 +171,37 @@ def _flow_mapping(inner: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if not inner.strip():
         return out
-    for part in inner.split(","):
+    for part in _flow_items(inner):
         key, colon, value = part.partition(": ")
         key = key.lstrip(" ")
         if not colon or key in out or (key not in _FLOW_KEYS and not _KEY.fullmatch(key)):
             raise _NotPlain
-        out[key] = _scalar(value.strip(" "), _FLOW_TEXT)
+        value = value.strip(" ")
+        out[key] = _value(value, _FLOW_TEXT)
     return out
+
+
+def _flow_items(inner: str) -> list[str]:
+    """The ``key: value`` items of a flow mapping's inside, split at its own commas (a
+    nested mapping such as ``marks: {to: 2, from: 1}`` keeps its commas)."""
+    if "{" not in inner:
+        return inner.split(",")
+    items: list[str] = []
+    depth = start = 0
+    for i, char in enumerate(inner):
+        if char == "{":
+            depth += 1
+        elif char == "}":
+            depth -= 1
+            if depth < 0:
+                raise _NotPlain
+        elif char == "," and depth == 0:
+            items.append(inner[start:i])
+            start = i + 1
+    if depth:
+        raise _NotPlain
+    items.append(inner[start:])
+    return items
 
 
 def _scalar(text: str, text_pattern: re.Pattern[str]) -> Any:
