@@ -373,6 +373,65 @@ def test_stop_is_the_end_state() -> None:
     assert all(r.left_mm_s == r.right_mm_s == 0.0 and not r.events for r in bench.run(20))
 
 
+# -- tape marks ---------------------------------------------------------------------------
+
+FRONT_BOTH = (FLOOR, TAPE, TAPE, FLOOR)
+MARKS = PROFILE.marks
+
+
+def _frames_m(distance_m: float) -> int:
+    """Frames of straight following that cover ``distance_m``."""
+    return round(distance_m / (C.follow_speed_mm_s / 1000.0 * CONFIG.period_s))
+
+
+def _pass_mark(bench: Bench, stripes: int, along_m: float = MARKS.stripe_m) -> list[StepResult]:
+    """Both front sensors on tape for ``along_m``, ``stripes`` times, a gap between."""
+    results: list[StepResult] = []
+    for i in range(stripes):
+        if i:
+            results += bench.run(_frames_m(MARKS.gap_m))
+        results += bench.run(_frames_m(along_m), FRONT_BOTH)
+    return results
+
+
+def _arrive(bench: Bench, after_m: float) -> int:
+    bench.run(_frames_m(after_m))
+    bench.feed(BOTH_SIDES)
+    bench.until(lambda b: b.state.mode is Mode.AT_CROSSROAD)
+    return bench.state.stripes_read
+
+
+@pytest.mark.parametrize("stripes", range(1, MARKS.max_stripes + 1))
+def test_the_stripes_just_before_a_crossroad_are_its_count(stripes: int) -> None:
+    bench = Bench()
+    bench.armed()
+    passing = _pass_mark(bench, stripes)
+    # A stripe is no crossroad and no turn: straight on over it, following.
+    assert all(r.left_mm_s == r.right_mm_s == C.follow_speed_mm_s for r in passing)
+    assert bench.state.mode is Mode.FOLLOW and not bench.kinds(passing)
+    assert _arrive(bench, MARKS.offset_m) == stripes
+
+
+def test_a_mark_far_behind_or_a_crossing_line_is_no_count() -> None:
+    bench = Bench()
+    bench.armed()
+    _pass_mark(bench, 2)
+    assert _arrive(bench, 0.5) == 0  # the mark of the other direction, left behind
+    bench.state = begin_action(bench.state, Action.FORWARD, CONFIG)
+    bench.armed()
+    _pass_mark(bench, 1, along_m=0.06)  # 6 cm under both front sensors: a line crossed
+    assert _arrive(bench, MARKS.offset_m) == 0
+
+
+def test_stripes_apart_by_more_than_a_gap_are_two_marks() -> None:
+    bench = Bench()
+    bench.armed()
+    _pass_mark(bench, 3)
+    bench.run(_frames_m(3 * MARKS.gap_m))
+    _pass_mark(bench, 1)
+    assert _arrive(bench, MARKS.offset_m) == 1
+
+
 # -- the bounded search ------------------------------------------------------------------
 
 

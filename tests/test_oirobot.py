@@ -21,6 +21,7 @@ from roomba_dsl.execute.robot import SegmentEnd
 from roomba_dsl.localize.bayes import Localizer
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.localize.shape import path_length
+from roomba_dsl.map.load import load_map
 from roomba_dsl.map.model import Action, Map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.controller import EventKind
@@ -266,3 +267,18 @@ def test_the_warehouse_delivery_runs_on_a_floor_with_crossroad_marks(warehouse_m
     assert result.truly_succeeded, result.detail
     assert result.localization_accuracy == 1.0
     assert result.true_paths[4] == "m1" and result.true_paths[-1] == "s2"  # W1, then the store
+
+
+def test_the_robot_reads_the_tape_marks_of_a_marked_floor() -> None:
+    world = load_map(str(ROOT / "maps" / "marked.yaml"))
+    robot, _, _ = virtual(world, "A:E")
+    read: list[tuple[str | None, int | None]] = []
+    with robot:
+        # a1 into B (its mark: 1), back on a2 (2), left into c1 (3), then f2 and c2.
+        for action in (Action.BACK, Action.LEFT, Action.RIGHT, Action.FORWARD, Action.FORWARD):
+            segment = robot.drive_to_crossroad()
+            assert segment.end is SegmentEnd.CROSSROAD
+            read.append((segment.true_path, segment.stripes))
+            robot.perform(action)
+    assert [(p, world.arrival_mark(p or "")) for p, _ in read] == read
+    assert {count for _, count in read} == {0, 1, 2, 3}

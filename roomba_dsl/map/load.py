@@ -18,7 +18,7 @@ Semantic codes:
     M215 a tape mark of more stripes than the robot reads (the profile's marks.max_stripes)
     M216 a crossroad mark and a path-end mark on the same arrival
     M217 the marks at the two ends of a path overlap (the path is too short for both)
-    M218 a mark's stripes need more than the path's length
+    M218 a mark needs more room than its path has (its stripes, and clear floor before them)
 
 A mark is checked against a :class:`~roomba_dsl.map.model.StripeLayout` (the profile's
 ``marks`` geometry; by default the packaged Roomba 521's).
@@ -551,17 +551,18 @@ class _Checker:
                 if dname not in marks or dname not in geometry:
                     continue
                 length = _length_m(geometry[dname])
-                zone = layout.zone_m(marks[dname])
-                if zone > length:
+                room = layout.room_m(marks[dname])
+                if room > length:
                     self.error(
                         "M218",
-                        f"{dname}: its mark of {marks[dname]} stripes needs {zone:.2f} m before "
-                        f"the crossroad, but the path is {length:.2f} m long",
+                        f"{dname}: its mark of {marks[dname]} stripes needs a path of "
+                        f"{room:.2f} m (the stripes and {2 * layout.offset_m:.2f} m clear "
+                        f"before them), but it is {length:.2f} m long",
                         where[dname],
                         "use fewer stripes, or mark a longer path",
                     )
                 else:
-                    zones.append(zone)
+                    zones.append(layout.zone_m(marks[dname]))
             if len(zones) == 2:
                 length = _length_m(geometry[f"{name}1"])
                 # The gap keeps the two stripe groups apart for the controller's count.

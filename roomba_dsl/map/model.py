@@ -377,6 +377,12 @@ class StripeLayout:
         """How far before the crossroad's centre a mark of ``stripes`` begins."""
         return self.offset_m + stripes * self.stripe_m + (stripes - 1) * self.gap_m
 
+    def room_m(self, stripes: int) -> float:
+        """The length a path needs for a mark of ``stripes`` at one end: the stripes, and
+        twice ``offset_m`` clear before them, so that the controller does not read the
+        mark just behind it (of the other direction) as the one ahead."""
+        return self.zone_m(stripes) + 2 * self.offset_m
+
     def stripe_spans_m(self, stripes: int) -> tuple[tuple[float, float], ...]:
         """Each stripe's (far, near) distance before the crossroad centre, nearest last."""
         pitch = self.stripe_m + self.gap_m

@@ -33,6 +33,13 @@ The state machine (every threshold, speed and distance from the robot profile's
   the new line, and ends when the leading front sensor has seen the new line and left it
   again: the line then lies between the two front sensors. Forward is no manoeuvre:
   follow with the holdoff. No line within ``turn_limit_deg``: line lost.
+- **stripes**: while following, both front sensors on tape for at most
+  ``stripe_max_m`` with neither side sensor on it is a stripe of a tape mark (a crossing
+  line is longer, and reaches the side sensors); the robot drives straight on over it
+  as over any line under both front sensors. Stripes less than ``stripe_break_m`` of
+  bare floor apart make one mark. At a crossroad the mark whose last stripe ended within
+  the read window before the approach is the count read (``stripes_read``), else 0:
+  the marks just behind the robot, for the other direction, are too far back.
 - **search** (bounded): no front sensor saw the line for ``line_lost_m`` of travel.
   Centred, neither front sensor sees the tape, so this also happens on a long straight
   run; the search costs those a few degrees of wiggle. It spins up to ``search_deg``
@@ -148,6 +155,15 @@ class ControllerConfig:
     line_lost_m: float
     search_rad: float
     clear_frames: int
+    stripe_max_m: float
+    """Both front sensors on tape for at most this travel (and no side sensor): a stripe
+    of a tape mark, not a crossing line."""
+    stripe_break_m: float
+    """Bare floor longer than this between two stripes starts a new mark."""
+    read_window_m: tuple[float, float]
+    """A mark is read at a crossroad when its last stripe ended this far (from .. to)
+    before the side sensors met the crossing line."""
+    max_stripes: int
     half_m_per_count: float
     """Half the wheel travel of one encoder count (centre travel = sum of counts x this)."""
     rad_per_count: float
@@ -158,6 +174,7 @@ class ControllerConfig:
     def from_profile(cls, profile: RobotProfile) -> ControllerConfig:
         c = profile.controller
         odo = profile.odometry
+        marks = profile.marks
         period = odo.sample_period_s
         return cls(
             line_threshold=c.line_threshold,
@@ -175,6 +192,13 @@ class ControllerConfig:
             line_lost_m=c.line_lost_m,
             search_rad=math.radians(c.search_deg),
             clear_frames=max(1, math.ceil(c.obstacle_clear_s / period - 1e-9)),
+            # A stripe reads a little longer than it is (the sensor's spot), a crossing
+            # line (5 cm of tape) far longer; the last stripe ends about offset_m plus
+            # the side sensors' lag behind the front ones (3 cm) before the approach.
+            stripe_max_m=marks.stripe_m + marks.gap_m / 2,
+            stripe_break_m=2 * marks.gap_m,
+            read_window_m=(0.5 * marks.offset_m, 1.3 * marks.offset_m),
+            max_stripes=marks.max_stripes,
             half_m_per_count=odo.distance_per_count_m / 2.0,
             rad_per_count=odo.distance_per_count_m / odo.wheel_base_m,
             period_s=period,
@@ -219,6 +243,14 @@ class ControllerState:
     """Stopped for an obstacle (the mode is kept, to go on with it)."""
     clear_frames: int = 0
     """Frames in a row without the obstacle."""
+    stripe_on_m: float = -1.0
+    """Travel when both front sensors went onto tape (negative: they are not)."""
+    stripe_count: int = 0
+    """Stripes of the mark being passed (bare floor of ``stripe_break_m`` ends it)."""
+    stripe_end_m: float = -math.inf
+    """Travel when the last stripe ended."""
+    stripes_read: int = 0
+    """The mark read at the last crossroad: its stripes, 0 for none."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -375,8 +407,12 @@ def _step_follow(s: ControllerState, line: _Line, config: ControllerConfig) -> S
             mark_m=s.travel_m,
             seen_left=side_left,
             seen_right=side_right,
+            stripe_on_m=-1.0,  # what the front sensors are on is the crossing line
         )
         return StepResult(approach, speed, speed)
+    on_stripe = front_left and front_right and not (side_left or side_right)
+    if on_stripe != (s.stripe_on_m >= 0):
+        s = _stripe_edge(s, on_stripe, config)
     if front_left or front_right:
         side = s.line_side
         if front_left != front_right:
@@ -405,7 +441,16 @@ def _step_approach(s: ControllerState, line: _Line, config: ControllerConfig) ->
             s = replace(s, seen_left=seen_left, seen_right=seen_right)
         return StepResult(s, config.speed_mm_s, config.speed_mm_s)
     if seen_left and seen_right:
-        stopped = replace(s, mode=Mode.AT_CROSSROAD, seen_left=False, seen_right=False)
+        low, high = config.read_window_m
+        read = s.stripe_count if low <= s.mark_m - s.stripe_end_m <= high else 0
+        stopped = replace(
+            s,
+            mode=Mode.AT_CROSSROAD,
+            seen_left=False,
+            seen_right=False,
+            stripes_read=read,
+            stripe_count=0,
+        )
         return StepResult(stopped, 0.0, 0.0, (Event(EventKind.CROSSROAD),))
     direction = 1 if seen_left else -1
     turn = _turn(replace(s, seen_left=False, seen_right=False), direction, config.corner_gate_rad)
@@ -455,6 +500,24 @@ def _step_search(s: ControllerState, line: _Line, config: ControllerConfig) -> S
     return StepResult(s, -speed, speed)
 
 
+def _stripe_edge(s: ControllerState, on: bool, config: ControllerConfig) -> ControllerState:
+    """Both front sensors went onto tape (``on``) or off it: count a stripe when the
+    stretch was short enough to be one."""
+    if on:
+        return replace(s, stripe_on_m=s.travel_m)
+    if s.travel_m - s.stripe_on_m > config.stripe_max_m:
+        return replace(s, stripe_on_m=-1.0)  # a line crossed askew, not a stripe
+    count = s.stripe_count + 1
+    if s.stripe_on_m - s.stripe_end_m > config.stripe_break_m:
+        count = 1  # the first stripe of another mark
+    return replace(
+        s,
+        stripe_on_m=-1.0,
+        stripe_count=min(count, config.max_stripes),
+        stripe_end_m=s.travel_m,
+    )
+
+
 # -- transitions ---------------------------------------------------------------------
 
 
@@ -467,6 +530,8 @@ def _follow(s: ControllerState, config: ControllerConfig) -> ControllerState:
         armed_m=s.travel_m + config.holdoff_m,
         line_seen_m=s.travel_m,
         leading_seen=False,
+        stripe_on_m=-1.0,
+        stripe_count=0,
     )
 
 

@@ -261,8 +261,11 @@ class OIRobot:
         )
         true_path: str | None = None
         true_turn: Turn | None = None
-        if self._truth is not None and end is SegmentEnd.CROSSROAD:
-            true_path, true_turn = self._truth()
+        stripes: int | None = None
+        if end is SegmentEnd.CROSSROAD:
+            stripes = self.state.stripes_read
+            if self._truth is not None:
+                true_path, true_turn = self._truth()
         return Segment(
             samples,
             end,
@@ -270,6 +273,7 @@ class OIRobot:
             true_path=true_path,
             true_turn=true_turn,
             detail=detail,
+            stripes=stripes,
         )
 
     def _stop_wheels(self) -> None:

@@ -19,6 +19,8 @@ The model (units in names; robot frame x forward, y left):
   UMBmark's E_d, and ``floor_scale`` for carpet) plus slip noise with variance
   ``slip_k_m**2 * |travel_m|``, on a wheel base ``wheel_base_scale`` times the
   profile's (235 mm on a 521; E_b).
+- **Tape marks**: the map's marks (:func:`mark_stripes`), each stripe a strip of tape
+  across the line, as the robot profile's ``marks`` section lays them.
 - **Obstacles**: discs; the robot (a 0.17 m disc) cannot enter one (it is pushed back
   out while its wheels keep turning), the bumper reports contact in front, and the
   six light bumper sensors see a disc within ``light_range_m`` along their rays.
@@ -36,7 +38,7 @@ import numpy as np
 
 from roomba_dsl.errors import UsageError
 from roomba_dsl.localize.profile import OdometryParams, packaged_profile
-from roomba_dsl.map.model import Branch, Map, Point
+from roomba_dsl.map.model import DEFAULT_STRIPES, Branch, Map, Point, StripeLayout
 from roomba_dsl.robot.oi import BumpsWheelDrops, LightBumper, clamp_speed
 
 ROBOT_RADIUS_M = 0.17
@@ -159,7 +161,14 @@ class Floor:
     params: FloorParams = FloorParams()
     odometry: OdometryParams = field(default_factory=_packaged_odometry)
     cell_m: float = 0.25
+    stripes: tuple[_Segment, ...] = ()
+    """Tape marks: each stripe as the centre line of a strip across the path, the
+    stripe's own width (``stripe_half_m`` each side) along it."""
+    stripe_half_m: float = 0.0
     _cells: MappingProxyType[tuple[int, int], tuple[int, ...]] = field(
+        default_factory=lambda: MappingProxyType({}), repr=False, compare=False
+    )
+    _stripe_cells: MappingProxyType[tuple[int, int], tuple[int, ...]] = field(
         default_factory=lambda: MappingProxyType({}), repr=False, compare=False
     )
 
@@ -180,7 +189,8 @@ class Floor:
         )
         wheels = _packaged_odometry() if odometry is None else odometry
         floor = cls(segments, tuple(obstacles), params, wheels)
-        return replace(floor, _cells=MappingProxyType(floor._index()))
+        reach = params.tape_width_m / 2 + params.sensor_spot_m
+        return replace(floor, _cells=MappingProxyType(floor._index(segments, reach)))
 
     @classmethod
     def from_map(
@@ -189,19 +199,30 @@ class Floor:
         obstacles: Iterable[Obstacle] = (),
         params: FloorParams = FloorParams(),
         odometry: OdometryParams | None = None,
+        layout: StripeLayout = DEFAULT_STRIPES,
     ) -> Floor:
-        """Tape along every path of ``world`` (its ``x1`` reference geometry), and the
-        crossroad marks of :func:`crossroad_marks` (``params.mark_length_m`` long)."""
+        """Tape along every path of ``world`` (its ``x1`` reference geometry), the
+        crossroad marks of :func:`crossroad_marks` (``params.mark_length_m`` long), and
+        the map's tape marks laid as ``layout`` says (:func:`mark_stripes`)."""
         lines = [world.directed_paths[f"{name}1"].geometry for name in sorted(world.paths)]
         if params.mark_length_m > 0:
             lines.extend(crossroad_marks(world, params.mark_length_m))
-        return cls.from_lines(lines, obstacles, params, odometry)
+        floor = cls.from_lines(lines, obstacles, params, odometry)
+        stripes = tuple((a[0], a[1], b[0], b[1]) for a, b in mark_stripes(world, layout))
+        if not stripes:
+            return floor
+        half = layout.stripe_m / 2
+        cells = floor._index(stripes, half + params.sensor_spot_m)
+        return replace(
+            floor, stripes=stripes, stripe_half_m=half, _stripe_cells=MappingProxyType(cells)
+        )
 
-    def _index(self) -> dict[tuple[int, int], tuple[int, ...]]:
+    def _index(
+        self, segments: Sequence[_Segment], reach: float
+    ) -> dict[tuple[int, int], tuple[int, ...]]:
         # A uniform grid: each cell lists the segments within reach of any point in it.
-        reach = self.params.tape_width_m / 2 + self.params.sensor_spot_m
         cells: dict[tuple[int, int], list[int]] = {}
-        for i, (x0, y0, x1, y1) in enumerate(self.segments):
+        for i, (x0, y0, x1, y1) in enumerate(segments):
             cx0 = math.floor((min(x0, x1) - reach) / self.cell_m)
             cx1 = math.floor((max(x0, x1) + reach) / self.cell_m)
             cy0 = math.floor((min(y0, y1) - reach) / self.cell_m)
@@ -284,7 +305,14 @@ class Floor:
             best = min(best, _distance(x_m, y_m, self.segments[i]))
         edge = p.tape_width_m / 2
         spot = p.sensor_spot_m
-        return min(1.0, max(0.0, (edge + spot - best) / (2 * spot)))
+        coverage = min(1.0, max(0.0, (edge + spot - best) / (2 * spot)))
+        if self.stripes and coverage < 1.0:
+            near = math.inf
+            for i in self._stripe_cells.get(key, ()):
+                near = min(near, _distance(x_m, y_m, self.stripes[i]))
+            stripe = (self.stripe_half_m + spot - near) / (2 * spot)
+            coverage = min(1.0, max(coverage, stripe))
+        return coverage
 
     def sense(self, state: FloorState, rng: np.random.Generator) -> Reading:
         """The sensors at ``state``; draws ten normals from ``rng`` (4 cliff, 6 light)."""
@@ -361,6 +389,31 @@ def crossroad_marks(world: Map, length_m: float) -> list[tuple[Point, Point]]:
             x, y = crossroad.position
             marks.append(((x, y), (x + ux * length_m, y + uy * length_m)))
     return marks
+
+
+def mark_stripes(world: Map, layout: StripeLayout) -> list[tuple[Point, Point]]:
+    """The centre line of each stripe of ``world``'s tape marks, across the line.
+
+    A mark on the arrival of directed path ``p`` lies on ``p``'s reference line before
+    its crossroad, each stripe ``layout.stripe_spans_m`` from the crossroad's centre.
+    The strip around the centre line (``stripe_m`` wide, with round ends) reaches
+    ``across_m / 2`` to each side of the path.
+    """
+    half_across = max(0.0, (layout.across_m - layout.stripe_m) / 2)
+    out: list[tuple[Point, Point]] = []
+    for name, count in sorted(world.arrival_marks.items()):
+        path = world.directed_paths[name]
+        length = path.length_m
+        for far, near in layout.stripe_spans_m(count):
+            pose = point_along(path.geometry, length - (far + near) / 2)
+            nx, ny = -math.sin(pose.heading_rad), math.cos(pose.heading_rad)
+            out.append(
+                (
+                    (pose.x_m - nx * half_across, pose.y_m - ny * half_across),
+                    (pose.x_m + nx * half_across, pose.y_m + ny * half_across),
+                )
+            )
+    return out
 
 
 def _clip(level: float) -> int:

@@ -40,7 +40,7 @@ def lockstep_robot(
     Raises:
         UsageError: ``start`` names nothing on the map.
     """
-    device = build_device(world, start, scenario, profile.odometry)
+    device = build_device(world, start, scenario, profile.odometry, profile.marks.layout)
     the_port = port(device)
     link = Link(
         "virtual", mode=mode, opener=lambda url, timeout: the_port, clock=lambda: device.time_s

@@ -43,7 +43,7 @@ import numpy as np
 from roomba_dsl.errors import UsageError
 from roomba_dsl.localize.odometry import encoder_reading
 from roomba_dsl.localize.profile import OdometryParams
-from roomba_dsl.map.model import Map
+from roomba_dsl.map.model import DEFAULT_STRIPES, Map, StripeLayout
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.oi import OIMode, Opcode
 from roomba_dsl.sim.floor import Floor, FloorState, Pose, Reading, WheelCommand, start_pose
@@ -360,15 +360,17 @@ def build_device(
     start: str,
     scenario: Scenario = DEFAULT_SCENARIO,
     odometry: OdometryParams | None = None,
+    layout: StripeLayout = DEFAULT_STRIPES,
 ) -> VirtualRoomba:
     """A powered-on virtual Roomba on ``world``'s tape, placed by a ``--start`` spec.
 
     Args:
         odometry: the robot profile's wheels (default: the packaged Roomba 521's).
+        layout: how the map's tape marks are laid (the profile's ``marks``).
     Raises:
         UsageError: ``start`` names nothing on the map.
     """
-    floor = Floor.from_map(world, scenario.obstacles, scenario.floor, odometry)
+    floor = Floor.from_map(world, scenario.obstacles, scenario.floor, odometry, layout)
     return VirtualRoomba(floor, start_pose(world, start), scenario)
 
 
