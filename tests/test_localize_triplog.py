@@ -49,6 +49,15 @@ def test_format_then_parse_round_trips(actions: list[Action], xy: np.ndarray) ->
         np.testing.assert_allclose(parsed.samples, original.samples, atol=1e-4)
 
 
+def test_the_stripes_read_are_kept_and_absent_is_not_read() -> None:
+    segments = [Segment(None, np.array(ROWS), stripes=0), Segment(Action.LEFT, np.array(ROWS))]
+    back = parse_trip_log(
+        "t.jsonl", format_trip_log([*segments, Segment(Action.BACK, np.array(ROWS), stripes=3)])
+    )
+    assert [s.stripes for s in back] == [0, None, 3]
+    assert all("stripes" not in s.extra for s in back)
+
+
 def test_event_records_are_skipped_and_extra_keys_kept() -> None:
     text = "\n".join(
         [

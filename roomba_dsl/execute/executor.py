@@ -105,7 +105,7 @@ def execute(
             if keep_samples:
                 samples_kept.append(segment.samples)
             if log:
-                _log_crossroad(log, action_before, segment.samples, report, estimate.lost)
+                _log_crossroad(log, action_before, segment, report, estimate.lost)
             if on_crossroad:
                 on_crossroad(report)
             for seconds in decision.waits_s:
@@ -144,7 +144,7 @@ def _report(
 def _log_crossroad(
     log: TripLogWriter,
     action: Action | None,
-    samples: np.ndarray,
+    segment: Segment,
     report: CrossroadReport,
     lost: bool,
 ) -> None:
@@ -153,7 +153,7 @@ def _log_crossroad(
         extra["obstacles"] = report.obstacles
     if report.true_path is not None:
         extra["true_path"] = report.true_path
-    log.segment(action, samples, **extra)
+    log.segment(action, segment.samples, segment.stripes, **extra)
     decision = report.decision
     log.event(
         "belief",

@@ -78,10 +78,15 @@ class TripLogWriter:
             raise UsageError(f"{path}: cannot write the trip log: {exc.strerror or exc}") from exc
 
     def segment(
-        self, action: Action | None, samples: npt.NDArray[np.float64], **extra: Any
+        self,
+        action: Action | None,
+        samples: npt.NDArray[np.float64],
+        stripes: int | None = None,
+        **extra: Any,
     ) -> None:
-        """A segment record: the odometry driven to reach a crossroad."""
-        self._write(format_record(LogSegment(action, samples, extra)))
+        """A segment record: the odometry driven to reach a crossroad, and the tape
+        mark read there (None: not read)."""
+        self._write(format_record(LogSegment(action, samples, extra, stripes=stripes)))
 
     def event(self, kind: str, **detail: Any) -> None:
         """An executor event record."""

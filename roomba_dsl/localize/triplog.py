@@ -2,11 +2,14 @@
 
 One record per crossroad reached::
 
-    {"action": "forward" | "back" | "left" | "right" | null, "samples": [[t, x, y, phi], ...]}
+    {"action": "forward" | "back" | "left" | "right" | null, "samples": [[t, x, y, phi], ...],
+     "stripes": 2}
 
 ``samples`` is the odometry of the segment driven to reach that crossroad (seconds,
 metres, radians) and ``action`` the action commanded at the crossroad where the segment
-began (null for the first segment). Odometry is continuous across records. Records may
+began (null for the first segment); ``stripes``, where present, the stripes of the tape
+mark read just before the crossroad (0: none; absent: the robot did not read marks).
+Odometry is continuous across records. Records may
 carry other keys (the executor adds ``"crossroad"``, ``"event"``...); they are kept
 but not interpreted, and records without ``"samples"`` (events) are not segments. The
 executor ends its logs with an ``{"event": "end", ...}`` record; :class:`TripLog` says
@@ -45,12 +48,14 @@ class Segment:
         samples: ``(n, 4)`` odometry rows ``t, x, y, phi``, n >= 2.
         extra: the record's other keys, as read.
         line: the line it came from (0 when made in memory).
+        stripes: the tape mark read at the crossroad reached (None: not read).
     """
 
     action: Action | None
     samples: FloatArray
     extra: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     line: int = 0
+    stripes: int | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,8 +179,16 @@ def _segment(file: str, number: int, record: dict[str, Any]) -> Segment:
         raise TripLogError(
             f"{where}: time goes backwards at sample {i} ({samples[i, 0]} < {samples[i - 1, 0]})"
         )
-    extra = {k: v for k, v in record.items() if k not in ("action", "samples")}
-    return Segment(action, samples, MappingProxyType(extra), number)
+    stripes = record.get("stripes")
+    if stripes is not None and (
+        not isinstance(stripes, int) or isinstance(stripes, bool) or not 0 <= stripes <= 99
+    ):
+        raise TripLogError(
+            f'{where}: "stripes" is {_short(stripes)}; expected the number of stripes read '
+            "(0 to 99) or null"
+        )
+    extra = {k: v for k, v in record.items() if k not in ("action", "samples", "stripes")}
+    return Segment(action, samples, MappingProxyType(extra), number, stripes)
 
 
 def read_trip_log(file: str) -> tuple[Segment, ...]:
@@ -205,6 +218,8 @@ def format_record(segment: Segment) -> str:
     """One JSON line for ``segment`` (extra keys first, then action and samples)."""
     record: dict[str, Any] = dict(segment.extra)
     record["action"] = segment.action.word if segment.action else None
+    if segment.stripes is not None:
+        record["stripes"] = segment.stripes
     record["samples"] = [
         [_round(v, 4) for v in row[:1]] + [_round(v, 6) for v in row[1:]]
         for row in segment.samples.tolist()

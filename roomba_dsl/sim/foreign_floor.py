@@ -19,6 +19,9 @@ robots on tape are known to do, and fitted to nothing:
   slips by a Student-t (``spin_slip_dof`` 2.5) of ``spin_slip_rad`` per quarter turn.
 - **Weave**: the line follower's heading swings about the line, ``weave_rad`` (3 degrees)
   with a wavelength of ``weave_m`` (0.6 m).
+- **Tape marks** read worse than the profile says: missed 6 % of the time
+  (``mark_miss_p``; worn or dusty stripes), miscounted 5 %, and a stripe read where
+  there is none 1 % (a scuff, a seam in the floor).
 
 Unlike the noise model it samples by time as the real robot does (every profile
 ``sample_period_s``, 15 ms), at the profile's follow and turn speeds, counts whole
@@ -31,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -40,6 +43,7 @@ from roomba_dsl.localize.odometry import Pose, samples_from_counts
 from roomba_dsl.localize.profile import RobotProfile
 from roomba_dsl.map.model import Point
 from roomba_dsl.sim.noise import Track, Tracks
+from roomba_dsl.sim.stripes import read_stripes
 from roomba_dsl.sim.world import DriveBatch
 
 FloatArray = npt.NDArray[np.float64]
@@ -86,6 +90,9 @@ class ForeignFloor:
     spin_slip_dof: float = 2.5
     weave_rad: float = math.radians(3.0)
     weave_m: float = 0.6
+    mark_miss_p: float = 0.06
+    mark_miscount_p: float = 0.05
+    mark_false_p: float = 0.01
 
     def drive(
         self, geometry: Geometry, track: Track, rng: np.random.Generator, profile: RobotProfile
@@ -206,6 +213,16 @@ class ForeignFloor:
             right_residual=float(cum_right[-1] - counts_right[-1]),
         )
         return samples, after
+
+    def read_stripes(self, true_count: int, rng: np.random.Generator, profile: RobotProfile) -> int:
+        """Read with this floor's own rates (worn tape, dust), the geometry the profile's."""
+        rates = replace(
+            profile.marks,
+            miss_p=self.mark_miss_p,
+            miscount_p=self.mark_miscount_p,
+            false_p=self.mark_false_p,
+        )
+        return read_stripes(true_count, rates, rng)
 
     def drive_batch(
         self,

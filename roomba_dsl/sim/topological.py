@@ -4,8 +4,12 @@ At a crossroad it samples the turn it really takes from the map's transition mod
 (:meth:`Map.exits`: Table 1 over the branches that exist) given the commanded action;
 along a path it produces noisy odometry from the reference geometry with the project's
 one noise model (:mod:`roomba_dsl.sim.noise`: UMBmark systematic errors, random slip,
-turn slip, line re-acquisition offset, encoder quantization). Seeded: the same seed
-gives the same trial. It knows the truth and reports it in each Segment for scoring;
+turn slip, line re-acquisition offset, encoder quantization). On a map with tape marks
+it also reads the mark at each arrival (:func:`~roomba_dsl.sim.stripes.read_stripes`,
+the profile's miss, miscount and false rates, or ``reading``'s), one draw after the
+segment's noise; on a map without marks it reads nothing (``stripes`` None) and draws
+nothing, so its trials there are what they were. Seeded: the same seed gives the same
+trial. It knows the truth and reports it in each Segment for scoring;
 the executor never decides on it.
 """
 
@@ -19,9 +23,10 @@ import numpy as np
 from roomba_dsl.errors import RobotError
 from roomba_dsl.execute.robot import Segment, SegmentEnd
 from roomba_dsl.localize.odometry import Pose
-from roomba_dsl.localize.profile import RobotProfile
+from roomba_dsl.localize.profile import MarkParams, RobotProfile
 from roomba_dsl.map.model import Action, Exit, Map, Turn
 from roomba_dsl.sim.noise import NoiseModel, Track, drive_segment
+from roomba_dsl.sim.stripes import read_stripes
 
 
 class TurnModel:
@@ -88,6 +93,7 @@ class TopologicalRobot:
         noise: the odometry noise model; :meth:`NoiseModel.noiseless` for perfect odometry.
         perfect_turns: take the commanded turn always (the paper's Sec. 5 tour).
         turns: the map's :class:`TurnModel` (trials of one map share one).
+        reading: how well it reads tape marks; default: as the profile says.
     """
 
     def __init__(
@@ -100,8 +106,10 @@ class TopologicalRobot:
         *,
         perfect_turns: bool = False,
         turns: TurnModel | None = None,
+        reading: MarkParams | None = None,
     ) -> None:
         self._map = the_map
+        self._reading = (reading or profile.marks) if the_map.arrival_marks else None
         self._turns = turns or TurnModel(the_map)
         self._rng = rng
         self._profile = profile
@@ -132,7 +140,12 @@ class TopologicalRobot:
         )
         self._arrived = driving
         turn, self._turn = self._turn, None
-        return Segment(samples, SegmentEnd.CROSSROAD, true_path=driving, true_turn=turn)
+        stripes = None
+        if self._reading is not None:
+            stripes = read_stripes(self._map.arrival_mark(driving), self._reading, self._rng)
+        return Segment(
+            samples, SegmentEnd.CROSSROAD, true_path=driving, true_turn=turn, stripes=stripes
+        )
 
     def perform(self, action: Action) -> None:
         if self._arrived is None:

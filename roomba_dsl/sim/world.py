@@ -4,7 +4,8 @@ Stage: under the simulators (the topological robot, the lock-step Monte Carlo, t
 labelled trips of the localization benchmarks). Input: a directed path's reference
 geometry, where the odometry stands (:class:`~roomba_dsl.sim.noise.Track`), a seeded
 generator; output: the segment's odometry samples ``t, x, y, phi`` (from the pose at
-the crossroad left, before the spot turn, continuing the track) and the track after it.
+the crossroad left, before the spot turn, continuing the track) and the track after it,
+and the count a tape mark is read as (each world has its own reading errors).
 
 Two worlds implement :class:`OdometryWorld`: :class:`NoiseWorld`, the project's noise
 model (:mod:`roomba_dsl.sim.noise`, what the defaults were fitted on), and
@@ -37,6 +38,7 @@ from roomba_dsl.sim.noise import (
     drive_courses,
     drive_segment,
 )
+from roomba_dsl.sim.stripes import read_stripes
 from roomba_dsl.sim.synthetic import Trip, start_pose
 
 FloatArray = npt.NDArray[np.float64]
@@ -90,6 +92,10 @@ class OdometryWorld(Protocol):
         """K drives at once, row k drawing from ``rngs[k]`` exactly as :meth:`drive`."""
         ...
 
+    def read_stripes(self, true_count: int, rng: np.random.Generator, profile: RobotProfile) -> int:
+        """The tape mark read at an arrival whose mark has ``true_count`` stripes."""
+        ...
+
 
 @dataclass(frozen=True, slots=True)
 class NoiseWorld:
@@ -117,6 +123,10 @@ class NoiseWorld:
         drives = drive_courses(course, tracks, draws, profile, self.model)
         return DriveBatch(tuple(drives.samples(k) for k in range(len(rngs))), drives.tracks)
 
+    def read_stripes(self, true_count: int, rng: np.random.Generator, profile: RobotProfile) -> int:
+        """As the profile's ``marks`` rates say: the floor the defaults describe."""
+        return read_stripes(true_count, profile.marks, rng)
+
 
 def drive_route(
     world: OdometryWorld,
@@ -141,7 +151,11 @@ def drive_route(
     if track is None:
         track = Track(start_pose(the_map, route[0]))
     segments: list[Segment] = []
+    marked = bool(the_map.arrival_marks)  # no marks: no readings, no draws (as before)
     for name, action in zip(route, actions, strict=True):
         samples, track = world.drive(the_map.directed_paths[name].geometry, track, rng, profile)
-        segments.append(Segment(action, samples))
+        stripes = None
+        if marked:
+            stripes = world.read_stripes(the_map.arrival_mark(name), rng, profile)
+        segments.append(Segment(action, samples, stripes=stripes))
     return Trip(tuple(segments), tuple(route)), track
