@@ -274,6 +274,17 @@ def test_sim_only_options_need_sim() -> None:
     assert run.code == 2 and "--scenario is for the virtual Roomba" in run.err
 
 
+def test_run_on_a_port_lists_the_tape_marks_the_floor_needs(tmp_path: Path) -> None:
+    mission = tmp_path / "m.mission"
+    mission.write_text(f'map "{ROOT / "maps" / "marked.yaml"}"\nstart on d2\ndrive forward\n')
+    run = cli(["run", str(mission), "--port", str(tmp_path / "ttyUSB9")])
+    assert "the floor needs 3 tape marks" in run.err
+    assert "  A: 2 stripes on a2\n  B: 1 stripe on a1, b1, e1, e2\n  C: 3 stripes on c1" in run.err
+    assert "each stripe 2 cm along the line and 16 cm across it, 3 cm apart" in run.err
+    paper = cli(["run", write_mission(tmp_path, "start on d2"), "--port", str(tmp_path / "x")])
+    assert "tape mark" not in paper.err
+
+
 def test_a_port_that_does_not_exist_is_a_clear_error(tmp_path: Path) -> None:
     mission = write_mission(tmp_path, "start on d2\ndrive forward")
     run = cli(["run", mission, "--port", str(tmp_path / "ttyUSB9")])

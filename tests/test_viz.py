@@ -250,3 +250,19 @@ def test_plots_write_files(tmp_path: Path, paper_map: Map) -> None:
         out = tmp_path / f"map.{suffix}"
         assert main(["map", "plot", str(MAPS / "paper.yaml"), "--out", str(out)]) == 0
         assert out.stat().st_size > 1000
+
+
+def test_map_plot_draws_each_stripe_of_a_tape_mark_before_its_crossroad() -> None:
+    from matplotlib.collections import LineCollection
+
+    world = load_map(str(ROOT / "maps" / "marked.yaml"))
+    figure = map_figure(world)
+    ax = figure.axes[0]
+    ticks = [c for c in ax.collections if isinstance(c, LineCollection)][1].get_segments()
+    assert len(ticks) == sum(world.arrival_marks.values())
+    c = np.array(world.crossroads["C"].position)
+    # c1 arrives at C from the west: its three ticks lie just west of C, across the line.
+    near_c = [t for t in ticks if np.hypot(*(t.mean(axis=0) - c)) < 0.4]
+    assert len(near_c) == 3
+    assert all(t[:, 0].mean() < c[0] and abs(t[0, 0] - t[1, 0]) < 1e-9 for t in near_c)
+    assert "tape mark" in ax.get_title()

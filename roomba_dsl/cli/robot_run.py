@@ -32,7 +32,7 @@ from roomba_dsl.execute.pilot import PilotConfig
 from roomba_dsl.execute.robot import SegmentEnd
 from roomba_dsl.execute.triplog import TripLogWriter, check_log_path
 from roomba_dsl.localize.bayes import Localizer
-from roomba_dsl.localize.profile import RobotProfile, load_profile
+from roomba_dsl.localize.profile import MarkParams, RobotProfile, load_profile
 from roomba_dsl.localize.shape import path_length
 from roomba_dsl.map.load import load_map
 from roomba_dsl.map.model import Map
@@ -162,6 +162,8 @@ def run_command(args: argparse.Namespace) -> int:
         _warn_blind(blind_crossroads(world), world.name)
     plan = compiled.plan
     profile = load_profile(args.profile)
+    if not args.json and not args.sim:
+        _list_tape_marks(world, profile.marks)
     start = None
     if args.sim:
         from roomba_dsl.sim.virtual_roomba import default_start
@@ -272,6 +274,31 @@ def _warn_blind(blind: Sequence[BlindCrossroad], map_name: str) -> None:
         "  hint: tape a short bar across each dead end and stubs at each bend and "
         "T-junction, so that both side sensors cross a line there (the virtual floor "
         "of --sim has them)",
+        file=sys.stderr,
+    )
+
+
+def _list_tape_marks(world: Map, marks: MarkParams) -> None:
+    """Say which tape marks the floor must carry, and how they are laid (stderr); the
+    virtual floor of --sim lays them itself."""
+    by_crossroad: dict[tuple[str, int], list[str]] = {}
+    for name, count in sorted(world.arrival_marks.items()):
+        key = (world.directed_paths[name].destination, count)
+        by_crossroad.setdefault(key, []).append(name)
+    if not by_crossroad:
+        return
+    print(
+        f"the floor needs {len(by_crossroad)} tape mark{'s' if len(by_crossroad) > 1 else ''} "
+        "(see docs/maps.md, Tape marks):",
+        file=sys.stderr,
+    )
+    for (crossroad, count), arrivals in sorted(by_crossroad.items()):
+        stripes = f"{count} stripe{'s' if count > 1 else ''}"
+        print(f"  {crossroad}: {stripes} on {', '.join(arrivals)}", file=sys.stderr)
+    print(
+        f"  each stripe {marks.stripe_m * 100:g} cm along the line and {marks.across_m * 100:g} "
+        f"cm across it, {marks.gap_m * 100:g} cm apart, the nearest "
+        f"{marks.offset_m * 100:g} cm before the crossroad's centre",
         file=sys.stderr,
     )
 

@@ -1,5 +1,6 @@
-"""Drawing a map: the tape, crossroads, stations, path names with their direction, and
-branch letters, each label where it covers no other (or left out and counted)."""
+"""Drawing a map: the tape, its tape marks, crossroads, stations, path names with their
+direction, and branch letters, each label where it covers no other (or left out and
+counted)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from matplotlib.patches import FancyArrowPatch
 
 from roomba_dsl.map.model import Map
 from roomba_dsl.viz.figure import save_figure
+from roomba_dsl.viz.geometry import point_before_end
 from roomba_dsl.viz.labels import AROUND, LabelPlacer
 from roomba_dsl.viz.layout import map_frame, points_per_m
 
@@ -26,6 +28,9 @@ BRANCH_LETTER_LIMIT = 40
 """Above this many crossroads, branch letters are noise; the title says what they are."""
 ARROW_PT = 9.0
 """Half the length of a path's direction arrow."""
+MARK_OFFSET_PT, MARK_PITCH_PT, MARK_HALF_PT = 14.0, 3.5, 4.5
+"""A tape mark's ticks: the nearest this far before the crossroad, this far apart, and
+this long to each side of the line (points on the page)."""
 
 
 class MapStyle(Enum):
@@ -74,6 +79,7 @@ def draw_map(
         xy = np.asarray([c.position for c in the_map.crossroads.values()])
         ax.plot(xy[:, 0], xy[:, 1], "o", ms=1.5, color="0.2", zorder=5)
         return MapDrawing(size, len(the_map.paths), False)
+    _draw_marks(ax, the_map, placer)
     _draw_crossroads(ax, the_map, placer, size)
     for line in keep_clear:
         placer.reserve_line(line, 2.5)
@@ -84,6 +90,29 @@ def draw_map(
     before = placer.left_out
     _draw_path_names(ax, the_map, placer, size, arrows=full)
     return MapDrawing(size, placer.left_out - before, letters)
+
+
+def _draw_marks(ax: Axes, the_map: Map, placer: LabelPlacer) -> None:
+    """Each tape mark as its stripes, ticks across the line before the crossroad.
+
+    Drawn to the page, not to scale (real stripes are 2 cm): the nearest tick
+    ``MARK_OFFSET_PT`` before the crossroad's centre, ``MARK_PITCH_PT`` apart, so that
+    a count reads at any zoom; the ticks are kept clear of labels.
+    """
+    per_m = points_per_m(ax)
+    ticks: list[np.ndarray] = []
+    for name, count in sorted(the_map.arrival_marks.items()):
+        line = np.asarray(the_map.directed_paths[name].geometry)
+        for i in range(count):
+            back_m = (MARK_OFFSET_PT + i * MARK_PITCH_PT) / per_m
+            at, direction = point_before_end(line, back_m, at_least=0.5)
+            across = np.array([-direction[1], direction[0]]) * (MARK_HALF_PT / per_m)
+            ticks.append(np.stack([at - across, at + across]))
+    if not ticks:
+        return
+    ax.add_collection(LineCollection(ticks, colors="#b8860b", linewidths=1.6, zorder=3))
+    for tick in ticks:
+        placer.reserve_line(tick, 1.5)
 
 
 def crossroad_style(size: float) -> dict[str, Any]:
@@ -185,6 +214,8 @@ def map_figure(the_map: Map) -> Figure:
     drawing = draw_map(frame.ax, the_map, LabelPlacer(frame.ax), MapStyle.FULL)
     stations = f", {len(the_map.stations)} stations" if the_map.stations else ""
     key = ["arrow: a path's direction 1 (a1; a2 runs against it)"]
+    if the_map.arrival_marks:
+        key.append("ochre ticks: a tape mark's stripes")
     if drawing.branch_letters:
         key.append("red: branches")
     else:
