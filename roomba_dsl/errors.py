@@ -7,6 +7,8 @@ yaml, lark, serial) are translated at the edge that calls the foreign code, with
 
     RoombaDslError                     exit
     ├── UsageError                        2  bad arguments, missing or unreadable files
+    │   └── ClusterError                     a Dask scheduler cannot be reached, has no
+    │                                        workers, or its workers cannot run the trials
     ├── DiagnosticsError                  1  one or more Diagnostics with spans
     │   ├── MapError                         the map file is wrong
     │   ├── MissionSyntaxError               the mission does not parse
@@ -150,6 +152,11 @@ class PlanError(RoombaDslError):
 
 class TripLogError(RoombaDslError):
     """A trip log or a path recording is malformed; the message names file and line."""
+
+
+class ClusterError(UsageError):
+    """A Dask scheduler cannot be reached or has no workers, or its workers cannot run
+    the trials (roomba-dsl missing there, another version, a worker lost)."""
 
 
 class RobotError(RoombaDslError):

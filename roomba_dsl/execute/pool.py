@@ -149,7 +149,7 @@ def run_trials(
                 done += len(item)
                 ctrl_c.ask(progress, done, len(seeds))
         except KeyboardInterrupt:
-            return _finished_prefix(results), False
+            return finished_prefix(results), False
         finally:
             for process in processes:
                 if process.is_alive():
@@ -157,14 +157,14 @@ def run_trials(
                 process.join()
         missing = [i for i, result in enumerate(results) if result is None]
         if halt.value:
-            return _finished_prefix(results), False
+            return finished_prefix(results), False
     if missing:  # a worker died (killed, out of memory): run its trials here
         rest, complete = run_lockstep(sim, [seeds[i] for i in missing], slots=slots)
         for i, result in zip(missing, rest, strict=False):
             results[i] = result
         if not complete:
-            return _finished_prefix(results), False
-    return _finished_prefix(results), True
+            return finished_prefix(results), False
+    return finished_prefix(results), True
 
 
 def _work(
@@ -194,8 +194,9 @@ def _work(
         finished.put(exc)
 
 
-def _finished_prefix(results: Sequence[RunResult | None]) -> list[RunResult]:
-    """The results up to the first trial without one."""
+def finished_prefix(results: Sequence[RunResult | None]) -> list[RunResult]:
+    """The results up to the first trial without one: how trials finished out of
+    order (by workers, or by a cluster's blocks) merge into an unbroken run of seeds."""
     out: list[RunResult] = []
     for result in results:
         if result is None:
@@ -243,5 +244,5 @@ def run_lockstep(
         try:
             run_slots(sim, seeds, take, record, max(1, min(slots, total)))
         except KeyboardInterrupt:
-            return _finished_prefix(results), False
-        return _finished_prefix(results), not ctrl_c.requested and done == total
+            return finished_prefix(results), False
+        return finished_prefix(results), not ctrl_c.requested and done == total
