@@ -16,6 +16,7 @@ OWNERS = {
     "yaml": "map/yamlio.py",
     "jsonschema": "map/schema.py",
     "matplotlib": "viz/",
+    "distributed": "execute/cluster.py",
 }
 
 
