@@ -12,7 +12,8 @@ A document shows a command in one of four ways:
   the options it names must exist.
 
 A command whose comment says ``# needs a robot`` is only parsed (this machine has no
-Roomba on /dev/ttyUSB0). ``# exits N`` says the command fails on purpose, with code N.
+Roomba on /dev/ttyUSB0), and so is one that says ``# needs a cluster`` (nor a Dask
+scheduler on another machine). ``# exits N`` says the command fails on purpose, with code N.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ _INLINE = re.compile(r"(?<!`)`([^`\n]+(?:\n[^`\n]+)?)`(?!`)")
 _PLACEHOLDER = re.compile(r"^[A-Z][A-Z0-9_]*(x[A-Z]+)?(\.\w+)?(\.\.\.)?$")
 _EXITS = re.compile(r"#.*\bexits (\d+)")
 ROBOT_MARK = "needs a robot"
+CLUSTER_MARK = "needs a cluster"
 
 
 class Kind(Enum):
@@ -43,6 +45,8 @@ class Kind(Enum):
     """Run it; its output must be the one shown."""
     ROBOT = "robot"
     """Needs a Roomba: parse its arguments only."""
+    CLUSTER = "cluster"
+    """Needs a Dask scheduler on other machines: parse its arguments only."""
     SYNOPSIS = "synopsis"
     """A usage line with placeholders: its options must exist."""
 
@@ -98,6 +102,8 @@ def _kind_of(text: str) -> tuple[Kind, int]:
     code = int(exits.group(1)) if exits else 0
     if ROBOT_MARK in text:
         return Kind.ROBOT, code
+    if CLUSTER_MARK in text:
+        return Kind.CLUSTER, code
     return Kind.RUN, code
 
 
@@ -129,7 +135,7 @@ def _console_block(doc: Path, first: int, lines: list[str]) -> list[DocCommand]:
             if current is not None:
                 at, text = current
                 kind, code = _kind_of(text)
-                kind = Kind.ROBOT if kind is Kind.ROBOT else Kind.CONSOLE
+                kind = kind if kind in (Kind.ROBOT, Kind.CLUSTER) else Kind.CONSOLE
                 commands.append(DocCommand(doc, at, text, kind, first - 1, tuple(output), code))
             current, output = (number, line[2:].strip()), []
         else:

@@ -205,8 +205,8 @@ def _parse(argv: list[str]) -> argparse.Namespace:
         raise AssertionError(f"arguments {argv} do not parse") from exc
 
 
-@pytest.mark.parametrize("commands", _blocks((Kind.ROBOT,)))
-def test_robot_commands_parse(commands: tuple[DocCommand, ...]) -> None:
+@pytest.mark.parametrize("commands", _blocks((Kind.ROBOT, Kind.CLUSTER)))
+def test_robot_and_cluster_commands_parse(commands: tuple[DocCommand, ...]) -> None:
     for command in commands:
         argv = tool_argv(command.text)
         assert argv is not None, f"{command.where}: not a roomba-dsl command"
@@ -244,6 +244,7 @@ def test_reader_sorts_the_kinds_of_command(tmp_path: Path) -> None:
         "```sh\n"
         "roomba-dsl dry-run x.mission \\\n  --trials 1000\n"
         "roomba-dsl run x.mission --port /dev/ttyUSB0  # needs a robot\n"
+        "roomba-dsl dry-run x.mission --trials 9 --cluster tcp://h:8786  # needs a cluster\n"
         "```\n"
         "```console\n$ roomba-dsl compile x.mission --actions\n1 1\n```\n"
         "    roomba-dsl compile MISSION [--json]\n"
@@ -255,11 +256,16 @@ def test_reader_sorts_the_kinds_of_command(tmp_path: Path) -> None:
         (1, Kind.RUN, "roomba-dsl validate maps/paper.yaml"),
         (3, Kind.RUN, "roomba-dsl dry-run x.mission --trials 1000"),
         (5, Kind.ROBOT, "roomba-dsl run x.mission --port /dev/ttyUSB0  # needs a robot"),
-        (8, Kind.CONSOLE, "roomba-dsl compile x.mission --actions"),
+        (
+            6,
+            Kind.CLUSTER,
+            "roomba-dsl dry-run x.mission --trials 9 --cluster tcp://h:8786  # needs a cluster",
+        ),
+        (9, Kind.CONSOLE, "roomba-dsl compile x.mission --actions"),
     ]
     assert commands[-1].output == ("1 1",)
     assert [(item.line, item.text) for item in loose] == [
-        (12, "roomba-dsl compile examples/missions/deliver.mission")
+        (13, "roomba-dsl compile examples/missions/deliver.mission")
     ]
     assert is_synopsis("roomba-dsl map generate --grid ROWSxCOLS --out FILE")
     assert is_mention("roomba-dsl map build") and not is_mention("roomba-dsl schema map > f")
