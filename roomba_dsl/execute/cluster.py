@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import importlib.metadata
 from collections.abc import Sequence
+from concurrent.futures import CancelledError
 
 from distributed import Client, Future, as_completed
 
@@ -162,6 +163,11 @@ def _block(future: Future[tuple[list[RunResult], bool]]) -> list[RunResult]:
         block, _complete = future.result()
     except RoombaDslError:
         raise
+    except CancelledError as exc:  # how distributed says it lost the scheduler
+        raise ClusterError(
+            f"the cluster dropped the trials ({exc})",
+            hint="check that the scheduler is still running, then run the command again",
+        ) from exc
     except Exception as exc:  # raised on a worker, or the cluster lost the task
         raise ClusterError(
             f"a block of trials failed on the cluster ({type(exc).__name__}: {exc})",
