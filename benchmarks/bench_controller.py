@@ -34,7 +34,7 @@ from roomba_dsl.map.model import Action
 from roomba_dsl.robot import controller as ctl
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.link import SENSOR_PACKETS
-from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim.device import PERIOD_S, build_device
 
 ROOT = Path(__file__).resolve().parent.parent
 MAP = str(ROOT / "maps" / "paper.yaml")
@@ -44,7 +44,7 @@ ACTIONS = (Action.FORWARD, Action.LEFT, Action.FORWARD, Action.RIGHT, Action.FOR
 def record(frames: int) -> list[bytes]:
     """The stream bytes of ``frames`` frames of the controller driving the virtual Roomba."""
     config = ctl.ControllerConfig.from_profile(load_profile())
-    device = vr.build_device(load_map(MAP), "d2")
+    device = build_device(load_map(MAP), "d2")
     device.receive(oi.encode_all([oi.START, oi.FULL, oi.Stream(SENSOR_PACKETS)]))
     parser = oi.StreamParser(SENSOR_PACKETS)
     actions = itertools.cycle(ACTIONS)
@@ -121,7 +121,7 @@ def main() -> int:
     median_us, p99_us = statistics.median(medians), statistics.median(p99s)
     print(
         f"per frame (parse + controller step + command encoding), {opts.frames:,} frames "
-        f"({opts.frames * vr.PERIOD_S / 60:.0f} min of driving): median {median_us:.1f} us, "
+        f"({opts.frames * PERIOD_S / 60:.0f} min of driving): median {median_us:.1f} us, "
         f"99th percentile {p99_us:.1f} us (target < 200 us; the frame period is 15,000 us)"
     )
     print(f"median over {opts.repeats} runs")

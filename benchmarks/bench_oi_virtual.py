@@ -28,7 +28,7 @@ from pathlib import Path
 from roomba_dsl.map.load import load_map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.link import SENSOR_PACKETS, Link
-from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim.device import PERIOD_S, build_device
 from roomba_dsl.sim.pace import FAST_SPEED
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,9 +37,9 @@ MAP = str(ROOT / "maps" / "paper.yaml")
 
 def core_speed(seconds: float) -> float:
     world = load_map(MAP)
-    device = vr.build_device(world, "A:E")
+    device = build_device(world, "A:E")
     device.receive(oi.encode_all([oi.START, oi.FULL, oi.Stream(SENSOR_PACKETS)]))
-    ticks = round(seconds / vr.PERIOD_S)
+    ticks = round(seconds / PERIOD_S)
     command = oi.encode(oi.DriveDirect(left_mm_s=-100, right_mm_s=100))  # spin: stays on the map
     start = time.perf_counter()
     for _ in range(ticks):
@@ -60,7 +60,7 @@ def pty_speed(seconds: float, pace: float | None) -> float:
     try:
         assert proc.stdout is not None
         url = proc.stdout.readline().strip()
-        frames = round(seconds / vr.PERIOD_S)
+        frames = round(seconds / PERIOD_S)
         with Link(url, speed=pace or FAST_SPEED) as link:
             link.start_stream(SENSOR_PACKETS)
             count = 0
@@ -71,7 +71,7 @@ def pty_speed(seconds: float, pace: float | None) -> float:
                 if count == frames:
                     break
             wall = time.perf_counter() - start
-        return count * vr.PERIOD_S / wall
+        return count * PERIOD_S / wall
     finally:
         proc.terminate()
         proc.wait(10)

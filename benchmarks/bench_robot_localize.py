@@ -26,9 +26,9 @@ from roomba_dsl.execute.legs import legs_from_plan
 from roomba_dsl.localize.bayes import Localizer
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.mission.load import compile_mission_file
+from roomba_dsl.sim.device import default_start
 from roomba_dsl.sim.lockstep import lockstep_robot
 from roomba_dsl.sim.scenario import Scenario
-from roomba_dsl.sim.virtual_roomba import default_start
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSIONS = [

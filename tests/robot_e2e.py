@@ -31,8 +31,8 @@ TOUR = str(ROOT / "examples" / "missions" / "paper-tour.mission")
 BOUND = ["--max-segment-s", "90", "--speed", "50"]
 """No drive on the paper map takes more than a minute of robot time. 50x real time is
 the default a user gets: the virtual Roomba waits for the controller's answer to each
-frame while it drives (``vr.ANSWER_WAIT_S``), so a busy test machine slows the run
-instead of letting the robot overshoot a tape corner."""
+frame while it drives (``roomba_dsl.sim.serve.ANSWER_WAIT_S``), so a busy test machine
+slows the run instead of letting the robot overshoot a tape corner."""
 
 
 @contextlib.contextmanager

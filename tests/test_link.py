@@ -17,9 +17,10 @@ from roomba_dsl.map.model import Map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.link import SENSOR_PACKETS, Link, open_serial
 from roomba_dsl.robot.oi import OIMode
-from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim.device import VirtualPort, VirtualRoomba, build_device
 from roomba_dsl.sim.floor import WheelCommand
 from roomba_dsl.sim.scenario import DEFAULT_SCENARIO, Fault, FaultKind, Scenario
+from roomba_dsl.sim.serve import start_in_thread
 
 PAPER = str(Path(__file__).resolve().parent.parent / "maps" / "paper.yaml")
 
@@ -31,9 +32,9 @@ def paper() -> Map:
 
 def virtual_link(
     paper: Map, scenario: Scenario = DEFAULT_SCENARIO, **kw: object
-) -> tuple[Link, vr.VirtualRoomba]:
-    dev = vr.build_device(paper, "A:E", scenario)
-    port = vr.VirtualPort(dev)
+) -> tuple[Link, VirtualRoomba]:
+    dev = build_device(paper, "A:E", scenario)
+    port = VirtualPort(dev)
     link = Link("virtual", opener=lambda url, timeout: port, clock=lambda: dev.time_s, **kw)  # type: ignore[arg-type]
     return link, dev
 
@@ -351,8 +352,8 @@ def test_a_missing_port_is_a_link_error(tmp_path: Path) -> None:
 
 
 def test_over_a_real_pty_against_the_device_in_a_thread(paper: Map) -> None:
-    dev = vr.build_device(paper, "a1")
-    with vr.start_in_thread(dev, speed=20) as running, Link(running.url, speed=20) as link:
+    dev = build_device(paper, "a1")
+    with start_in_thread(dev, speed=20) as running, Link(running.url, speed=20) as link:
         link.start_stream((35, 43, 44))
         frames = []
         for frame in link.frames():
@@ -368,8 +369,8 @@ def test_over_a_real_pty_against_the_device_in_a_thread(paper: Map) -> None:
 
 def test_a_pty_that_closes_is_a_link_error_not_a_traceback(paper: Map) -> None:
     scenario = Scenario(faults=(Fault(FaultKind.CLOSE_PORT, 0.6),))
-    dev = vr.build_device(paper, "a1", scenario)
-    with vr.start_in_thread(dev, speed=20) as running:
+    dev = build_device(paper, "a1", scenario)
+    with start_in_thread(dev, speed=20) as running:
         link = Link(running.url, speed=20)
         with link, pytest.raises(LinkError, match="vanished"):
             link.start_stream((35,))

@@ -12,7 +12,8 @@ from roomba_dsl.cli import main
 from roomba_dsl.map.load import load_map
 from roomba_dsl.robot import capture, oi
 from roomba_dsl.robot.link import Link
-from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim.device import build_device
+from roomba_dsl.sim.serve import start_in_thread
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = str(ROOT / "maps" / "paper.yaml")
@@ -94,11 +95,11 @@ def test_a_spy_hexdump_of_a_real_session_decodes(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     world = load_map(PAPER)
-    dev = vr.build_device(world, "a1")
+    dev = build_device(world, "a1")
     spy = tmp_path / "spy.txt"
     got = []
     with (
-        vr.start_in_thread(dev, speed=20) as running,
+        start_in_thread(dev, speed=20) as running,
         Link(f"spy://{running.url}?file={spy}", speed=20) as link,
     ):
         link.start_stream((35, 43, 44))

@@ -26,10 +26,10 @@ from roomba_dsl.robot import oi
 from roomba_dsl.robot.controller import EventKind
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.robot.oirobot import OIRobot, RobotEvent
+from roomba_dsl.sim.device import VirtualPort, VirtualRoomba
 from roomba_dsl.sim.floor import Obstacle, WheelCommand
 from roomba_dsl.sim.lockstep import lockstep_robot
 from roomba_dsl.sim.scenario import Fault, FaultKind, Scenario
-from roomba_dsl.sim.virtual_roomba import VirtualPort, VirtualRoomba
 from tests.conftest import ROOT
 
 PROFILE = load_profile()

@@ -17,7 +17,8 @@ import pytest
 from roomba_dsl.localize.triplog import read_trip_log
 from roomba_dsl.map.model import Map
 from roomba_dsl.robot.oi import OIMode
-from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim import serve as serving
+from roomba_dsl.sim.device import VirtualRoomba, build_device
 from roomba_dsl.sim.floor import WheelCommand
 from roomba_dsl.sim.scenario import Fault, FaultKind, Scenario
 from tests.conftest import ROOT
@@ -54,16 +55,16 @@ def run_with_fault(tmp_path: Path, drive: str, fault: str, *extra: str) -> tuple
 
 
 @pytest.fixture
-def devices(monkeypatch: pytest.MonkeyPatch) -> list[vr.VirtualRoomba]:
+def devices(monkeypatch: pytest.MonkeyPatch) -> list[VirtualRoomba]:
     """The virtual Roombas `run --sim` starts, to look at after the run."""
-    started: list[vr.VirtualRoomba] = []
-    real = vr.start_in_thread
+    started: list[VirtualRoomba] = []
+    real = serving.start_in_thread
 
-    def spy(device: vr.VirtualRoomba, **kw: object) -> vr.RunningRoomba:
+    def spy(device: VirtualRoomba, **kw: object) -> serving.RunningRoomba:
         started.append(device)
         return real(device, **kw)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(vr, "start_in_thread", spy)
+    monkeypatch.setattr(serving, "start_in_thread", spy)
     return started
 
 
@@ -115,7 +116,7 @@ def test_an_obstacle_on_a_path_stops_the_robot_until_it_is_removed(tmp_path: Pat
 
 
 def test_a_sensor_fault_ends_the_run_with_the_wheels_stopped_and_the_log_intact(
-    tmp_path: Path, devices: list[vr.VirtualRoomba]
+    tmp_path: Path, devices: list[VirtualRoomba]
 ) -> None:
     fault = "{kind: sensor_zero, packets: [30], from_s: 30}"
     run, log = run_with_fault(tmp_path, "drive forward forward", fault, "--json")
@@ -143,7 +144,7 @@ def test_a_closed_port_ends_the_run_cleanly_with_the_log_intact(tmp_path: Path) 
 
 
 def test_a_robot_that_starts_streaming_garbage_mid_run_ends_the_run_stopped(
-    tmp_path: Path, devices: list[vr.VirtualRoomba]
+    tmp_path: Path, devices: list[VirtualRoomba]
 ) -> None:
     # Issue 10: one stop command, then an endless wait. Now the profile's 2 s (at least a
     # second of wall time with --sim) without a valid frame end the run as link_lost.
@@ -161,7 +162,7 @@ def test_a_robot_that_starts_streaming_garbage_mid_run_ends_the_run_stopped(
 
 
 def test_a_robot_that_streams_only_garbage_is_a_clear_error_and_writes_no_log(
-    tmp_path: Path, devices: list[vr.VirtualRoomba]
+    tmp_path: Path, devices: list[VirtualRoomba]
 ) -> None:
     run, _ = run_with_fault(tmp_path, "drive forward", "{kind: garbage, from_s: 0}")
     assert run.code == 1
@@ -175,9 +176,9 @@ def test_the_profiles_frame_timeout_reaches_a_run_on_a_port(tmp_path: Path, pape
     profile = tmp_path / "impatient.yaml"
     profile.write_text("link:\n  frame_timeout_s: 0.5\n", encoding="utf-8")
     faults = (Fault(FaultKind.GARBAGE, 30.0),)
-    device = vr.build_device(paper_map, "d2", Scenario(faults=faults))
+    device = build_device(paper_map, "d2", Scenario(faults=faults))
     mission = write_mission(tmp_path, "start on d2\ndrive forward forward")
-    with vr.start_in_thread(device, speed=20) as running:
+    with serving.start_in_thread(device, speed=20) as running:
         argv = ["run", mission, "--port", running.url, "--profile", str(profile)]
         run = cli([*argv, "--json", "--max-segment-s", "90"], 60)
     assert run.code == 1, run.err

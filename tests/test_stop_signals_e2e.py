@@ -18,8 +18,9 @@ import pytest
 from roomba_dsl.map.model import Map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.oi import OIMode
-from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim.device import build_device
 from roomba_dsl.sim.floor import WheelCommand
+from roomba_dsl.sim.serve import start_in_thread
 from tests.conftest import ROOT
 from tests.robot_e2e import BOUND, PAPER, read_until, write_mission
 
@@ -105,7 +106,7 @@ def test_sighup_from_a_closed_terminal_stops_run_sim(tmp_path: Path) -> None:
 def test_sigterm_stops_record_on_a_port(tmp_path: Path, paper_map: Map) -> None:
     """The real robot's path (--port), with the virtual Roomba in this process so that
     its state and every byte it received can be read after the signal."""
-    device = vr.build_device(paper_map, "A:E")
+    device = build_device(paper_map, "A:E")
     wire = bytearray()
     moving = threading.Event()
     commands = oi.CommandParser()
@@ -120,7 +121,7 @@ def test_sigterm_stops_record_on_a_port(tmp_path: Path, paper_map: Map) -> None:
 
     device.receive = recording  # type: ignore[method-assign]
     out_csv = tmp_path / "a1.csv"
-    with vr.start_in_thread(device, speed=50) as running:
+    with start_in_thread(device, speed=50) as running:
         argv = ["record", "a1", "--port", running.url, "--map", PAPER, "--out", str(out_csv)]
         proc = subprocess.Popen(
             [sys.executable, "-m", "roomba_dsl", *argv],

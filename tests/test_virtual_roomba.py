@@ -13,9 +13,10 @@ from roomba_dsl.map.load import load_map
 from roomba_dsl.map.model import Map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.oi import OIMode
-from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim.device import VirtualPort, VirtualRoomba, build_device, drive_to_wheels
 from roomba_dsl.sim.floor import WheelCommand
 from roomba_dsl.sim.scenario import Fault, FaultKind, Scenario, load_scenario, scenario_from_bytes
+from roomba_dsl.sim.serve import PtyEndpoint, serve, start_in_thread
 
 PAPER = str(Path(__file__).resolve().parent.parent / "maps" / "paper.yaml")
 
@@ -25,15 +26,15 @@ def paper() -> Map:
     return load_map(PAPER)
 
 
-def device(paper: Map, start: str = "A:E", **kw: object) -> vr.VirtualRoomba:
-    return vr.build_device(paper, start, Scenario(**kw))  # type: ignore[arg-type]
+def device(paper: Map, start: str = "A:E", **kw: object) -> VirtualRoomba:
+    return build_device(paper, start, Scenario(**kw))  # type: ignore[arg-type]
 
 
-def send(dev: vr.VirtualRoomba, *commands: oi.Command) -> bytes:
+def send(dev: VirtualRoomba, *commands: oi.Command) -> bytes:
     return dev.receive(oi.encode_all(commands))
 
 
-def ticks(dev: vr.VirtualRoomba, count: int) -> list[bytes]:
+def ticks(dev: VirtualRoomba, count: int) -> list[bytes]:
     return [dev.tick() for _ in range(count)]
 
 
@@ -47,13 +48,13 @@ def test_off_until_start(paper: Map) -> None:
 def test_drive_in_passive_is_ignored_and_safe_full_obey(paper: Map) -> None:
     dev = device(paper)
     send(dev, oi.START, oi.DriveDirect(100, 100))
-    assert dev.wheels == vr.WheelCommand(0, 0)
+    assert dev.wheels == WheelCommand(0, 0)
     send(dev, oi.SAFE, oi.DriveDirect(left_mm_s=-50, right_mm_s=120))
-    assert dev.wheels == vr.WheelCommand(-50, 120)
+    assert dev.wheels == WheelCommand(-50, 120)
     send(dev, oi.FULL, oi.Drive(200, oi.SPIN_CW_RADIUS))
-    assert dev.wheels == vr.WheelCommand(200, -200)
+    assert dev.wheels == WheelCommand(200, -200)
     send(dev, oi.START)  # back to Passive: the motors stop
-    assert dev.wheels == vr.WheelCommand(0, 0)
+    assert dev.wheels == WheelCommand(0, 0)
 
 
 @pytest.mark.parametrize(
@@ -71,7 +72,7 @@ def test_drive_in_passive_is_ignored_and_safe_full_obey(paper: Map) -> None:
     ],
 )
 def test_drive_radius_to_wheel_speeds(velocity: int, radius: int, wheels: tuple[int, int]) -> None:
-    assert vr.drive_to_wheels(velocity, radius, 235.0) == wheels
+    assert drive_to_wheels(velocity, radius, 235.0) == wheels
 
 
 def test_requested_velocity_packets(paper: Map) -> None:
@@ -138,7 +139,7 @@ def test_safe_mode_falls_back_on_a_wheel_drop(paper: Map) -> None:
     ticks(dev, 19)
     assert dev.mode is OIMode.SAFE
     ticks(dev, 2)
-    assert dev.mode is OIMode.PASSIVE and dev.wheels == vr.WheelCommand(0, 0)
+    assert dev.mode is OIMode.PASSIVE and dev.wheels == WheelCommand(0, 0)
 
 
 def test_full_mode_ignores_a_wheel_drop(paper: Map) -> None:
@@ -186,7 +187,7 @@ def test_close_port_fault(paper: Map) -> None:
 
 def test_virtual_port_runs_in_lock_step(paper: Map) -> None:
     dev = device(paper)
-    port = vr.VirtualPort(dev)
+    port = VirtualPort(dev)
     port.write(oi.encode_all([oi.START, oi.Stream((35,))]))
     assert port.read(100) == oi.encode_frame((35,), {35: 1})
     assert dev.ticks == 1
@@ -201,7 +202,7 @@ def test_served_in_a_thread_over_a_pty(paper: Map) -> None:
     import tty
 
     dev = device(paper)
-    with vr.start_in_thread(dev, speed=20) as running:
+    with start_in_thread(dev, speed=20) as running:
         fd = os.open(running.url, os.O_RDWR | os.O_NOCTTY)
         try:
             tty.setraw(fd)
@@ -221,7 +222,7 @@ def test_bytes_sent_before_the_stop_still_reach_the_device(paper: Map) -> None:
     import tty
 
     dev = device(paper)
-    endpoint = vr.PtyEndpoint()
+    endpoint = PtyEndpoint()
     fd = os.open(endpoint.url, os.O_RDWR | os.O_NOCTTY)
     try:
         tty.setraw(fd)
@@ -229,25 +230,25 @@ def test_bytes_sent_before_the_stop_still_reach_the_device(paper: Map) -> None:
         os.write(fd, oi.encode_all([oi.DriveDirect(100, 100), oi.STOP_WHEELS, oi.START]))
         stop = threading.Event()
         stop.set()
-        vr.serve(dev, endpoint, speed=20, stop=stop)
+        serve(dev, endpoint, speed=20, stop=stop)
     finally:
         os.close(fd)
     assert dev.mode is OIMode.PASSIVE
     assert dev.wheels == WheelCommand(0, 0)
 
 
-def _served(paper: Map, speed: float) -> tuple[vr.VirtualRoomba, int, threading.Event]:
+def _served(paper: Map, speed: float) -> tuple[VirtualRoomba, int, threading.Event]:
     """A device served on a pty from a thread, and a raw client descriptor on it."""
     import os
     import tty
 
     dev = device(paper, "a1")
-    endpoint = vr.PtyEndpoint()
+    endpoint = PtyEndpoint()
     fd = os.open(endpoint.url, os.O_RDWR | os.O_NOCTTY)
     tty.setraw(fd)
     stop = threading.Event()
     threading.Thread(
-        target=vr.serve, args=(dev, endpoint), kwargs={"speed": speed, "stop": stop}, daemon=True
+        target=serve, args=(dev, endpoint), kwargs={"speed": speed, "stop": stop}, daemon=True
     ).start()
     return dev, fd, stop
 
@@ -364,7 +365,7 @@ def test_scenario_errors_are_all_reported_with_lines(paper: Map) -> None:
 
 def test_a_seed_that_is_not_one_is_refused_by_the_device(paper: Map) -> None:
     with pytest.raises(UsageError, match="seed -1: a seed is a whole number from 0"):
-        vr.build_device(paper, "A:E", Scenario(seed=-1))
+        build_device(paper, "A:E", Scenario(seed=-1))
 
 
 class _Closable:
@@ -393,13 +394,13 @@ class _Closable:
 def test_a_speed_that_is_not_a_time_scale_is_refused_before_serving(
     paper: Map, speed: float
 ) -> None:
-    device = vr.build_device(paper, "A:E")
+    device = build_device(paper, "A:E")
     endpoint = _Closable()
     ready: list[str] = []
     with pytest.raises(UsageError, match="must be above 0 and below 1e"):
-        vr.serve(device, endpoint, speed=speed, ready=ready.append)
+        serve(device, endpoint, speed=speed, ready=ready.append)
     assert endpoint.closed and not ready
     threads = threading.active_count()
     with pytest.raises(UsageError, match="must be above 0 and below 1e"):
-        vr.start_in_thread(device, speed=speed)
+        start_in_thread(device, speed=speed)
     assert threading.active_count() == threads

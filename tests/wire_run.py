@@ -12,18 +12,18 @@ import sys
 from typing import BinaryIO
 
 from roomba_dsl.cli import main
-from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim.device import VirtualRoomba
 
 
 def record_wire(out: BinaryIO) -> None:
     """Make every VirtualRoomba write what it receives to ``out`` first."""
-    receive = vr.VirtualRoomba.receive
+    receive = VirtualRoomba.receive
 
-    def recording(self: vr.VirtualRoomba, data: bytes) -> bytes:
+    def recording(self: VirtualRoomba, data: bytes) -> bytes:
         out.write(data)
         return receive(self, data)
 
-    vr.VirtualRoomba.receive = recording  # type: ignore[method-assign]
+    VirtualRoomba.receive = recording  # type: ignore[method-assign]
 
 
 if __name__ == "__main__":

@@ -100,14 +100,15 @@ def _parse_tcp(text: str) -> tuple[str, int]:
 
 def _sim_robot(args: argparse.Namespace) -> int:
     from roomba_dsl.map.load import load_map
-    from roomba_dsl.sim import virtual_roomba as vr
+    from roomba_dsl.sim.device import build_device, default_start
     from roomba_dsl.sim.scenario import scenario_for_run
+    from roomba_dsl.sim.serve import Endpoint, PtyEndpoint, TcpEndpoint, serve
 
     tcp = _parse_tcp(args.tcp) if args.tcp else None
     world = load_map(args.map)
     scenario = scenario_for_run(args.scenario, world, args.seed)
-    device = vr.build_device(world, args.start or vr.default_start(world), scenario)
-    endpoint: vr.Endpoint = vr.TcpEndpoint(*tcp) if tcp else vr.PtyEndpoint()
+    device = build_device(world, args.start or default_start(world), scenario)
+    endpoint: Endpoint = TcpEndpoint(*tcp) if tcp else PtyEndpoint()
     speed = FAST_SPEED if args.fast else args.speed
 
     def announce(url: str) -> None:
@@ -126,7 +127,7 @@ def _sim_robot(args: argparse.Namespace) -> int:
 
     previous = signal.signal(signal.SIGTERM, on_term)
     try:
-        summary = vr.serve(device, endpoint, speed=speed, stop=stop, ready=announce)
+        summary = serve(device, endpoint, speed=speed, stop=stop, ready=announce)
     finally:
         signal.signal(signal.SIGTERM, previous)
     ending = "the port closed (scenario fault)" if summary.port_closed else "stopped"

@@ -42,9 +42,9 @@ from roomba_dsl.mission.load import CompiledMission, compile_mission_file
 from roomba_dsl.robot.controller import BlindCrossroad, EventKind, blind_crossroads
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.robot.oirobot import OIRobot, RobotEvent
+from roomba_dsl.sim.device import default_start
 from roomba_dsl.sim.pace import FAST_SPEED
 from roomba_dsl.sim.scenario import scenario_for_run
-from roomba_dsl.sim.virtual_roomba import default_start
 
 MAX_BLIND_SHOWN = 10
 """Crossroads named in the warning about those the line follower cannot see."""

@@ -30,7 +30,8 @@ from roomba_dsl.mission.model import Plan
 from roomba_dsl.robot.link import WATCHDOG_FRAMES, Link
 from roomba_dsl.robot.oi import STREAM_PERIOD_S, OIMode
 from roomba_dsl.robot.oirobot import OIRobot, RobotEvent, Truth
-from roomba_dsl.sim import virtual_roomba as vr
+from roomba_dsl.sim import serve
+from roomba_dsl.sim.device import build_device
 from roomba_dsl.sim.pace import FAST_SPEED
 from roomba_dsl.sim.scenario import DEFAULT_SCENARIO, Scenario
 from roomba_dsl.sim.truth import FloorTruth
@@ -109,13 +110,13 @@ def _connect_virtual(
     max_segment_s: float | None,
 ) -> Iterator[Connection]:
     speed = floor.speed
-    device = vr.build_device(floor.the_map, floor.start, floor.scenario)
+    device = build_device(floor.the_map, floor.start, floor.scenario)
     # The virtual Roomba's thread and the controller share the interpreter: at 50x, the
     # default 5 ms hand-over between threads would be 17 frames of command latency.
     switch_s = sys.getswitchinterval()
     sys.setswitchinterval(min(switch_s, SIM_SWITCH_INTERVAL_S))
     try:
-        with vr.start_in_thread(device, speed=speed) as running:
+        with serve.start_in_thread(device, speed=speed) as running:
             link = Link(
                 running.url,
                 mode=mode,

@@ -16,9 +16,9 @@ from roomba_dsl.map.model import Map
 from roomba_dsl.robot.link import Link
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.robot.oirobot import OIRobot
+from roomba_dsl.sim.device import VirtualPort, VirtualRoomba, build_device
 from roomba_dsl.sim.scenario import DEFAULT_SCENARIO, Scenario
 from roomba_dsl.sim.truth import FloorTruth
-from roomba_dsl.sim.virtual_roomba import VirtualPort, VirtualRoomba, build_device
 
 
 def lockstep_robot(

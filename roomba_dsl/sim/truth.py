@@ -1,7 +1,7 @@
 """Ground truth for a virtual Roomba: which directed path it really arrived on.
 
 Stage: scoring only. Input: the map and a callable giving the robot's true pose (the
-virtual Roomba's :attr:`~roomba_dsl.sim.virtual_roomba.VirtualRoomba.state`); output,
+virtual Roomba's :attr:`~roomba_dsl.sim.device.VirtualRoomba.state`); output,
 at each crossroad, the directed path really driven and the turn really taken before
 it. The executor logs and scores these; nothing decides on them.
 
