@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 from pathlib import Path
@@ -237,77 +238,97 @@ def test_bytes_sent_before_the_stop_still_reach_the_device(paper: Map) -> None:
     assert dev.wheels == WheelCommand(0, 0)
 
 
-def _served(paper: Map, speed: float) -> tuple[VirtualRoomba, int, threading.Event]:
-    """A device served on a pty from a thread, and a raw client descriptor on it."""
-    import os
-    import tty
+class _ClientOnAClock:
+    """An endpoint whose client lives on a clock of its own (:meth:`clock`, passed to
+    ``serve``): waiting for the client moves that clock on, so a served run takes no
+    wall time and gives the same frames every time. The clock counts whole nanoseconds,
+    as ``time.monotonic_ns`` does, and every wait moves it on (a ``select`` with no
+    timeout takes time too: ``serve`` relies on that after a rounding).
 
-    dev = device(paper, "a1")
-    endpoint = PtyEndpoint()
-    fd = os.open(endpoint.url, os.O_RDWR | os.O_NOCTTY)
-    tty.setraw(fd)
-    stop = threading.Event()
-    threading.Thread(
-        target=serve, args=(dev, endpoint), kwargs={"speed": speed, "stop": stop}, daemon=True
-    ).start()
-    return dev, fd, stop
+    The client answers each stream frame ``delay_s`` late with ``answer`` until it has
+    read ``frames`` frames; then it stops the wheels and reads on without answering,
+    and the run ends ``read_on_s`` later.
+    """
 
+    url = "clock://client"
 
-def _frames_between_answers(fd: int, answer: oi.Command, cycles: int, delay_s: float) -> list[int]:
-    """Read frames of packet 35; after each read, answer late; count frames per answer."""
-    import os
-    import select
-    import time
+    def __init__(self, answer: oi.Command, delay_s: float, frames: int, read_on_s: float) -> None:
+        self._now_ns = 0
+        self.frames_s: list[float] = []
+        """When each stream frame reached the client."""
+        self.stopped_s = math.inf
+        """When the client sent its stop (it reaches the device ``delay_s`` later)."""
+        self.stop = threading.Event()
+        self._answer, self._delay_s, self._frames, self._read_on_s = (
+            answer,
+            delay_s,
+            frames,
+            read_on_s,
+        )
+        self._parser = oi.StreamParser((35,))
+        self._pending: list[tuple[float, bytes]] = []
 
-    parser = oi.StreamParser((35,))
-    counts = []
-    for _ in range(cycles):
-        ready, _, _ = select.select([fd], [], [], 2.0)
-        assert ready, "no frame within 2 s"
-        time.sleep(delay_s)  # a client slower than one tick at this speed
-        counts.append(len(parser.feed(os.read(fd, 4096))))
-        os.write(fd, oi.encode(answer))
-    return counts
+    @property
+    def now_s(self) -> float:
+        return self._now_ns / 1e9
 
+    def clock(self) -> float:
+        return self.now_s
 
-def _frames_read_for(fd: int, seconds: float) -> int:
-    """Frames of packet 35 read, as they come, for ``seconds`` of wall time."""
-    import os
-    import select
-    import time
+    def write(self, data: bytes) -> None:
+        """The client writes ``data``; it reaches the device ``delay_s`` from now."""
+        self._pending.append((self.now_s + self._delay_s, data))
 
-    parser = oi.StreamParser((35,))
-    frames = 0
-    end = time.monotonic() + seconds
-    while (left := end - time.monotonic()) > 0:
-        ready, _, _ = select.select([fd], [], [], left)
-        if ready:
-            frames += len(parser.feed(os.read(fd, 4096)))
-    return frames
+    def wait(self, timeout_s: float) -> bool:
+        due_s = min((at_s for at_s, _ in self._pending), default=math.inf)
+        if due_s <= self.now_s + timeout_s:
+            self._now_ns = max(self._now_ns, math.ceil(due_s * 1e9))
+            return True
+        self._now_ns += max(1, math.ceil(timeout_s * 1e9))  # even a poll takes time
+        if self.now_s >= self.stopped_s + self._read_on_s:
+            self.stop.set()
+        return False
+
+    def receive(self) -> bytes:
+        came = [data for at_s, data in self._pending if at_s <= self.now_s]
+        self._pending = [(at_s, data) for at_s, data in self._pending if at_s > self.now_s]
+        return b"".join(came)
+
+    def send(self, data: bytes) -> None:
+        for _ in self._parser.feed(data):
+            self.frames_s.append(self.now_s)
+            if len(self.frames_s) < self._frames:
+                self.write(oi.encode(self._answer))
+            elif len(self.frames_s) == self._frames:
+                self.write(oi.encode(oi.STOP_WHEELS))
+                self.stopped_s = self.now_s
+
+    def backlog(self) -> int:
+        return 0
+
+    def close(self) -> None:
+        return None
 
 
 def test_faster_than_real_time_a_moving_robot_waits_for_the_clients_answer(paper: Map) -> None:
     # At 50x a tick is 0.3 ms; a client that answers each frame 5 ms late must still
-    # see about one frame per answer while the wheels turn, not the 16 a wall clock
-    # would have simulated meanwhile (the robot would drive on without its commands).
-    import os
-    import statistics
-
-    dev, fd, stop = _served(paper, speed=50)
-    try:
-        drive = oi.DriveDirect(100, 100)
-        os.write(fd, oi.encode_all([oi.START, oi.mode_command(OIMode.FULL), oi.Stream((35,))]))
-        os.write(fd, oi.encode(drive))
-        counts = _frames_between_answers(fd, drive, cycles=30, delay_s=0.005)
-        assert statistics.median(counts[5:]) <= 2, counts
-        # Stopped, it does not wait: read on without answering, and frames keep coming
-        # (a moving robot would send one per ANSWER_WAIT_S, 4 in this time).
-        os.write(fd, oi.encode(oi.STOP_WHEELS))
-        _frames_read_for(fd, 0.05)  # what was sent before the stop took effect
-        assert _frames_read_for(fd, 0.2) > 30
-    finally:
-        stop.set()
-        os.close(fd)
+    # see one frame per answer while the wheels turn, not the 16 a wall clock would
+    # have simulated meanwhile (the robot would drive on without its commands).
+    dev = device(paper, "a1")
+    drive = oi.DriveDirect(100, 100)
+    client = _ClientOnAClock(drive, delay_s=0.005, frames=30, read_on_s=0.25)
+    client.write(oi.encode_all([oi.START, oi.mode_command(OIMode.FULL), oi.Stream((35,)), drive]))
+    serve(dev, client, speed=50, stop=client.stop, clock=client.clock)
+    moving = client.frames_s[:30]
+    gaps_s = [later - earlier for earlier, later in itertools.pairwise(moving)]
+    # (A frame may follow another at once where the device catches up on a tick due.)
+    assert sum(gap_s < 0.004 for gap_s in gaps_s) <= 2, gaps_s
+    # Stopped, it does not wait: the client reads on without answering, and a frame
+    # comes every tick (a moving robot would send one per ANSWER_WAIT_S, 2 in 0.2 s).
+    tick_s = oi.STREAM_PERIOD_S / 50
+    begin_s = client.stopped_s + 0.05  # past what was sent before the stop took effect
+    stopped = [at_s for at_s in client.frames_s if begin_s < at_s <= begin_s + 0.2]
+    assert len(stopped) == pytest.approx(0.2 / tick_s, abs=2)
     assert dev.wheels == WheelCommand(0, 0)
 
 
@@ -374,7 +395,7 @@ class _Closable:
     url = "loop://"
     closed = False
 
-    def fileno(self) -> int:
+    def wait(self, timeout_s: float) -> bool:
         raise AssertionError("no I/O for a refused speed")
 
     def receive(self) -> bytes:

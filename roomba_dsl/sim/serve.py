@@ -54,12 +54,12 @@ class Endpoint(Protocol):
     url: str
     """What a client passes to ``serial.serial_for_url``."""
 
-    def fileno(self) -> int:
-        """The descriptor to wait on for client bytes (or a new client)."""
+    def wait(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for client bytes (or a new client); True if any came."""
         ...
 
     def receive(self) -> bytes:
-        """Bytes from the client, after ``fileno`` became readable."""
+        """Bytes from the client, after :meth:`wait` said they came."""
         ...
 
     def send(self, data: bytes) -> None:
@@ -92,6 +92,9 @@ class PtyEndpoint:
 
     def fileno(self) -> int:
         return self._master
+
+    def wait(self, timeout_s: float) -> bool:
+        return _readable(self.fileno(), timeout_s)
 
     def receive(self) -> bytes:
         try:
@@ -145,6 +148,9 @@ class TcpEndpoint:
     def fileno(self) -> int:
         return (self._client or self._server).fileno()
 
+    def wait(self, timeout_s: float) -> bool:
+        return _readable(self.fileno(), timeout_s)
+
     def receive(self) -> bytes:
         if self._client is None:
             self._client, _ = self._server.accept()
@@ -183,6 +189,11 @@ class TcpEndpoint:
         self._server.close()
 
 
+def _readable(fd: int, timeout_s: float) -> bool:
+    readable, _, _ = select.select([fd], [], [], timeout_s)
+    return bool(readable)
+
+
 @dataclass(frozen=True, slots=True)
 class ServeSummary:
     """How a served run went."""
@@ -216,8 +227,9 @@ def serve(
     :data:`BACKLOG_FRAMES` frames behind in reading (where the endpoint can tell), so a
     slow client meets a slower robot rather than a runaway one; if the device itself
     cannot keep up, it runs at most :data:`MAX_BURST_TICKS` ticks at once and then lets
-    simulated time fall behind. Waiting is ``select`` on the port with a timeout until
-    the next tick: client bytes are handled as soon as they arrive.
+    simulated time fall behind. Waiting is the endpoint's :meth:`~Endpoint.wait`
+    (``select`` on the port) with a timeout until the next tick: client bytes are
+    handled as soon as they arrive.
 
     Faster than real time, while its wheels turn, the device does not simulate a frame
     until the client has answered the frames before it, one command a frame (what a
@@ -335,8 +347,7 @@ def _handle_client(device: VirtualRoomba, endpoint: Endpoint, wait_s: float) -> 
 
     Returns whether any bytes came.
     """
-    readable, _, _ = select.select([endpoint.fileno()], [], [], wait_s)
-    if not readable:
+    if not endpoint.wait(wait_s):
         return False
     data = endpoint.receive()
     if not data:
