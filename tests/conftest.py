@@ -4,12 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
 from roomba_dsl.errors import Diagnostic
 from roomba_dsl.map.load import load_map
 from roomba_dsl.map.model import Map
+
+if TYPE_CHECKING:
+    from tests.robot_e2e import Tour
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
@@ -24,6 +28,17 @@ def paper_map() -> Map:
 @pytest.fixture(scope="session")
 def warehouse_map() -> Map:
     return load_map(str(MAPS / "warehouse.yaml"))
+
+
+@pytest.fixture(scope="session")
+def paper_tour(tmp_path_factory: pytest.TempPathFactory) -> Tour:
+    """The paper's tour run once a session on the virtual Roomba (`run --sim --json`),
+    with its trip log: test_run.py and test_record.py both read it."""
+    # Imported here: robot_e2e imports this module's paths.
+    from tests.robot_e2e import BOUND, TOUR, Tour, cli
+
+    log = tmp_path_factory.mktemp("tour") / "tour.jsonl"
+    return Tour(cli(["run", TOUR, "--sim", "--log", str(log), "--json", *BOUND]), log)
 
 
 def assert_expected_diagnostics(diagnostics: Sequence[Diagnostic], expected_file: Path) -> None:

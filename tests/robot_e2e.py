@@ -21,8 +21,6 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-import pytest
-
 from roomba_dsl.cli import main
 from tests.conftest import MAPS, ROOT
 
@@ -105,20 +103,8 @@ def write_scenario(folder: Path, text: str, name: str = "scenario.yaml") -> str:
 
 @dataclass(frozen=True)
 class Tour:
-    """The paper's tour, run once per session on the virtual Roomba."""
+    """The paper's tour, run once per session on the virtual Roomba (the ``paper_tour``
+    fixture in conftest.py)."""
 
     run: CliRun
     log: Path
-
-
-_TOUR: dict[str, Tour] = {}
-
-
-@pytest.fixture(scope="session")
-def paper_tour(tmp_path_factory: pytest.TempPathFactory) -> Tour:
-    # Imported by more than one test module: the cache keeps it to one run a session.
-    if "tour" not in _TOUR:
-        log = tmp_path_factory.mktemp("tour") / "tour.jsonl"
-        run = cli(["run", TOUR, "--sim", "--log", str(log), "--json", *BOUND])
-        _TOUR["tour"] = Tour(run, log)
-    return _TOUR["tour"]

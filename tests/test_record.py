@@ -12,9 +12,7 @@ import pytest
 
 from roomba_dsl.map.load import load_map
 from roomba_dsl.map.recording import read_recording
-from tests.robot_e2e import BOUND, PAPER, Tour, cli, paper_tour, write_scenario
-
-__all__ = ["paper_tour"]  # the fixture, shared with test_run.py
+from tests.robot_e2e import BOUND, PAPER, Tour, cli, write_scenario
 
 
 @pytest.mark.slow

@@ -27,13 +27,10 @@ from tests.robot_e2e import (
     CliRun,
     Tour,
     cli,
-    paper_tour,
     read_until,
     write_mission,
     write_scenario,
 )
-
-__all__ = ["paper_tour"]  # the fixture, shared with test_record.py
 
 pytestmark = pytest.mark.slow
 
