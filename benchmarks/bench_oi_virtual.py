@@ -29,7 +29,7 @@ from roomba_dsl.map.load import load_map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.link import SENSOR_PACKETS, Link
 from roomba_dsl.sim.device import PERIOD_S, build_device
-from roomba_dsl.sim.pace import FAST_SPEED
+from roomba_dsl.sim.pace import FAST_TIME_SCALE
 
 ROOT = Path(__file__).resolve().parent.parent
 MAP = str(ROOT / "maps" / "paper.yaml")
@@ -61,7 +61,7 @@ def pty_speed(seconds: float, pace: float | None) -> float:
         assert proc.stdout is not None
         url = proc.stdout.readline().strip()
         frames = round(seconds / PERIOD_S)
-        with Link(url, speed=pace or FAST_SPEED) as link:
+        with Link(url, time_scale=pace or FAST_TIME_SCALE) as link:
             link.start_stream(SENSOR_PACKETS)
             count = 0
             start = time.perf_counter()

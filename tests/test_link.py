@@ -161,7 +161,7 @@ def test_watchdog_counts_frames_not_seconds_for_a_fast_robot() -> None:
         clock.now += 0.001
         return b""
 
-    link, port = fake_link(silence, clock, speed=50.0)
+    link, port = fake_link(silence, clock, time_scale=50.0)
     with link:
         link.start_stream((7,))
         link.drive(200, 200)
@@ -178,7 +178,9 @@ def test_a_fast_virtual_robot_may_keep_a_real_robots_watchdog_window() -> None:
         clock.now += 0.001
         return b""
 
-    link, port = fake_link(silence, clock, speed=50.0, watchdog_min_s=0.21, frame_timeout_s=50.0)
+    link, port = fake_link(
+        silence, clock, time_scale=50.0, watchdog_min_s=0.21, frame_timeout_s=50.0
+    )
     with link:
         link.start_stream((7,))
         link.drive(200, 200)
@@ -353,7 +355,7 @@ def test_a_missing_port_is_a_link_error(tmp_path: Path) -> None:
 
 def test_over_a_real_pty_against_the_device_in_a_thread(paper: Map) -> None:
     dev = build_device(paper, "a1")
-    with start_in_thread(dev, speed=20) as running, Link(running.url, speed=20) as link:
+    with start_in_thread(dev, time_scale=20) as running, Link(running.url, time_scale=20) as link:
         link.start_stream((35, 43, 44))
         frames = []
         for frame in link.frames():
@@ -370,8 +372,8 @@ def test_over_a_real_pty_against_the_device_in_a_thread(paper: Map) -> None:
 def test_a_pty_that_closes_is_a_link_error_not_a_traceback(paper: Map) -> None:
     scenario = Scenario(faults=(Fault(FaultKind.CLOSE_PORT, 0.6),))
     dev = build_device(paper, "a1", scenario)
-    with start_in_thread(dev, speed=20) as running:
-        link = Link(running.url, speed=20)
+    with start_in_thread(dev, time_scale=20) as running:
+        link = Link(running.url, time_scale=20)
         with link, pytest.raises(LinkError, match="vanished"):
             link.start_stream((35,))
             for _ in link.frames():

@@ -99,8 +99,8 @@ def test_a_spy_hexdump_of_a_real_session_decodes(
     spy = tmp_path / "spy.txt"
     got = []
     with (
-        start_in_thread(dev, speed=20) as running,
-        Link(f"spy://{running.url}?file={spy}", speed=20) as link,
+        start_in_thread(dev, time_scale=20) as running,
+        Link(f"spy://{running.url}?file={spy}", time_scale=20) as link,
     ):
         link.start_stream((35, 43, 44))
         for frame in link.frames():

@@ -175,7 +175,7 @@ def test_the_profiles_frame_timeout_reaches_a_run_on_a_port(tmp_path: Path, pape
     faults = (Fault(FaultKind.GARBAGE, 30.0),)
     device = build_device(paper_map, "d2", Scenario(faults=faults))
     mission = write_mission(tmp_path, "start on d2\ndrive forward forward")
-    with serving.start_in_thread(device, speed=20) as running:
+    with serving.start_in_thread(device, time_scale=20) as running:
         argv = ["run", mission, "--port", running.url, "--profile", str(profile)]
         run = cli([*argv, "--json", "--max-segment-s", "90"], 60)
     assert run.code == 1, run.err

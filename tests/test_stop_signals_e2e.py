@@ -121,7 +121,7 @@ def test_sigterm_stops_record_on_a_port(tmp_path: Path, paper_map: Map) -> None:
 
     device.receive = recording  # type: ignore[method-assign]
     out_csv = tmp_path / "a1.csv"
-    with start_in_thread(device, speed=50) as running:
+    with start_in_thread(device, time_scale=50) as running:
         argv = ["record", "a1", "--port", running.url, "--map", PAPER, "--out", str(out_csv)]
         proc = subprocess.Popen(
             [sys.executable, "-m", "roomba_dsl", *argv],

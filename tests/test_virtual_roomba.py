@@ -203,7 +203,7 @@ def test_served_in_a_thread_over_a_pty(paper: Map) -> None:
     import tty
 
     dev = device(paper)
-    with start_in_thread(dev, speed=20) as running:
+    with start_in_thread(dev, time_scale=20) as running:
         fd = os.open(running.url, os.O_RDWR | os.O_NOCTTY)
         try:
             tty.setraw(fd)
@@ -231,7 +231,7 @@ def test_bytes_sent_before_the_stop_still_reach_the_device(paper: Map) -> None:
         os.write(fd, oi.encode_all([oi.DriveDirect(100, 100), oi.STOP_WHEELS, oi.START]))
         stop = threading.Event()
         stop.set()
-        serve(dev, endpoint, speed=20, stop=stop)
+        serve(dev, endpoint, time_scale=20, stop=stop)
     finally:
         os.close(fd)
     assert dev.mode is OIMode.PASSIVE
@@ -318,7 +318,7 @@ def test_faster_than_real_time_a_moving_robot_waits_for_the_clients_answer(paper
     drive = oi.DriveDirect(100, 100)
     client = _ClientOnAClock(drive, delay_s=0.005, frames=30, read_on_s=0.25)
     client.write(oi.encode_all([oi.START, oi.mode_command(OIMode.FULL), oi.Stream((35,)), drive]))
-    serve(dev, client, speed=50, stop=client.stop, clock=client.clock)
+    serve(dev, client, time_scale=50, stop=client.stop, clock=client.clock)
     moving = client.frames_s[:30]
     gaps_s = [later - earlier for earlier, later in itertools.pairwise(moving)]
     # (A frame may follow another at once where the device catches up on a tick due.)
@@ -419,9 +419,9 @@ def test_a_speed_that_is_not_a_time_scale_is_refused_before_serving(
     endpoint = _Closable()
     ready: list[str] = []
     with pytest.raises(UsageError, match="must be above 0 and below 1e"):
-        serve(device, endpoint, speed=speed, ready=ready.append)
+        serve(device, endpoint, time_scale=speed, ready=ready.append)
     assert endpoint.closed and not ready
     threads = threading.active_count()
     with pytest.raises(UsageError, match="must be above 0 and below 1e"):
-        start_in_thread(device, speed=speed)
+        start_in_thread(device, time_scale=speed)
     assert threading.active_count() == threads

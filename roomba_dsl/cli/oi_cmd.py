@@ -16,7 +16,7 @@ from roomba_dsl.errors import ProtocolError, UsageError
 from roomba_dsl.fileio import read_input_chunks
 from roomba_dsl.robot import capture as captures
 from roomba_dsl.robot import oi
-from roomba_dsl.sim.pace import FAST_SPEED
+from roomba_dsl.sim.pace import FAST_TIME_SCALE
 
 MAX_DECODE_BYTES = 10**15
 
@@ -55,7 +55,9 @@ def register(top: Any, groups: dict[str, Any]) -> None:
         help="simulated time per wall time (above 0, at most 1e6)",
     )
     pace.add_argument(
-        "--fast", action="store_true", help=f"run {FAST_SPEED:g}x faster than real time (for tests)"
+        "--fast",
+        action="store_true",
+        help=f"run {FAST_TIME_SCALE:g}x faster than real time (for tests)",
     )
     sim.add_argument("--json", action="store_true", help="print the port as a JSON object")
     sim.set_defaults(handler=_sim_robot)
@@ -109,12 +111,12 @@ def _sim_robot(args: argparse.Namespace) -> int:
     scenario = scenario_for_run(args.scenario, world, args.seed)
     device = build_device(world, args.start or default_start(world), scenario)
     endpoint: Endpoint = TcpEndpoint(*tcp) if tcp else PtyEndpoint()
-    speed = FAST_SPEED if args.fast else args.speed
+    time_scale = FAST_TIME_SCALE if args.fast else args.speed
 
     def announce(url: str) -> None:
         if args.json:
             transport = "tcp" if tcp else "pty"
-            print(json.dumps({"url": url, "transport": transport, "speed": speed}))
+            print(json.dumps({"url": url, "transport": transport, "speed": time_scale}))
         else:
             print(url)
         sys.stdout.flush()
@@ -127,13 +129,13 @@ def _sim_robot(args: argparse.Namespace) -> int:
 
     previous = signal.signal(signal.SIGTERM, on_term)
     try:
-        summary = serve(device, endpoint, speed=speed, stop=stop, ready=announce)
+        summary = serve(device, endpoint, time_scale=time_scale, stop=stop, ready=announce)
     finally:
         signal.signal(signal.SIGTERM, previous)
     ending = "the port closed (scenario fault)" if summary.port_closed else "stopped"
     print(
         f"sim-robot: {ending} after {summary.simulated_s:.2f} s simulated in "
-        f"{summary.wall_s:.2f} s ({summary.speed:.1f}x real time), "
+        f"{summary.wall_s:.2f} s ({summary.time_scale:.1f}x real time), "
         f"{summary.frames_sent} stream frames sent",
         file=sys.stderr,
     )

@@ -12,7 +12,7 @@ import argparse
 from typing import Any
 
 from roomba_dsl.cli.args import OUTPUT_FILE, SEED, SPEED_FACTOR, FloatRange
-from roomba_dsl.sim.pace import FAST_SPEED
+from roomba_dsl.sim.pace import FAST_TIME_SCALE
 
 
 def register(top: Any, groups: dict[str, Any]) -> None:
@@ -85,7 +85,7 @@ def _robot_arguments(p: argparse.ArgumentParser, *, start: bool = True) -> None:
         "--speed",
         type=SPEED_FACTOR,
         metavar="X",
-        help=f"--sim: simulated time per wall time (default {FAST_SPEED:g}; 1 is real time)",
+        help=f"--sim: simulated time per wall time (default {FAST_TIME_SCALE:g}; 1 is real time)",
     )
     p.add_argument(
         "--mode",

@@ -43,7 +43,7 @@ from roomba_dsl.robot.controller import BlindCrossroad, EventKind, blind_crossro
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.robot.oirobot import OIRobot, RobotEvent
 from roomba_dsl.sim.device import default_start
-from roomba_dsl.sim.pace import FAST_SPEED
+from roomba_dsl.sim.pace import FAST_TIME_SCALE
 from roomba_dsl.sim.scenario import scenario_for_run
 
 MAX_BLIND_SHOWN = 10
@@ -84,8 +84,8 @@ def _robot_at(
         return str(args.port)
     assert the_map is not None
     scenario = scenario_for_run(args.scenario, the_map, args.seed)
-    speed = FAST_SPEED if args.speed is None else args.speed
-    return VirtualFloor(the_map, start or default_start(the_map), scenario, speed)
+    time_scale = FAST_TIME_SCALE if args.speed is None else args.speed
+    return VirtualFloor(the_map, start or default_start(the_map), scenario, time_scale)
 
 
 def _connect(

@@ -32,7 +32,7 @@ from roomba_dsl.robot.oi import STREAM_PERIOD_S, OIMode
 from roomba_dsl.robot.oirobot import OIRobot, RobotEvent, Truth
 from roomba_dsl.sim import serve
 from roomba_dsl.sim.device import build_device
-from roomba_dsl.sim.pace import FAST_SPEED
+from roomba_dsl.sim.pace import FAST_TIME_SCALE
 from roomba_dsl.sim.scenario import DEFAULT_SCENARIO, Scenario
 from roomba_dsl.sim.truth import FloorTruth
 
@@ -56,7 +56,7 @@ class VirtualFloor:
     start: str
     """A ``--start`` spec: a directed path (``d1``, ``d1@0.5``) or ``A:E``."""
     scenario: Scenario = DEFAULT_SCENARIO
-    speed: float = FAST_SPEED
+    time_scale: float = FAST_TIME_SCALE
     """Simulated seconds per wall second."""
 
     @property
@@ -109,22 +109,24 @@ def _connect_virtual(
     on_event: Callable[[RobotEvent], None] | None,
     max_segment_s: float | None,
 ) -> Iterator[Connection]:
-    speed = floor.speed
+    time_scale = floor.time_scale
     device = build_device(floor.the_map, floor.start, floor.scenario)
     # The virtual Roomba's thread and the controller share the interpreter: at 50x, the
     # default 5 ms hand-over between threads would be 17 frames of command latency.
     switch_s = sys.getswitchinterval()
     sys.setswitchinterval(min(switch_s, SIM_SWITCH_INTERVAL_S))
     try:
-        with serve.start_in_thread(device, speed=speed) as running:
+        with serve.start_in_thread(device, time_scale=time_scale) as running:
             link = Link(
                 running.url,
                 mode=mode,
                 # Past about 80x the virtual robot falls behind the pace asked for; the
                 # watchdog then must not take its late frames for a dead link.
-                speed=min(speed, FAST_SPEED),
+                time_scale=min(time_scale, FAST_TIME_SCALE),
                 watchdog_min_s=SIM_WATCHDOG_WALL_S,
-                frame_timeout_s=max(profile.link.frame_timeout_s, SIM_FRAME_TIMEOUT_WALL_S * speed),
+                frame_timeout_s=max(
+                    profile.link.frame_timeout_s, SIM_FRAME_TIMEOUT_WALL_S * time_scale
+                ),
             )
             truth: Truth = FloorTruth(floor.the_map, lambda: device.state.pose)
             robot = OIRobot(
@@ -133,7 +135,7 @@ def _connect_virtual(
             with robot:
                 yield Connection(
                     robot,
-                    f"the virtual Roomba on {running.url} ({speed:g}x real time, "
+                    f"the virtual Roomba on {running.url} ({time_scale:g}x real time, "
                     f"starting at {floor.start}), {mode.name.title()} mode",
                 )
     finally:

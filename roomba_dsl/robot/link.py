@@ -15,7 +15,7 @@ Lifecycle (explicit, nothing happens in the constructor)::
 
 Safety: a **watchdog** stops the wheels when no valid frame has arrived for
 ``watchdog_frames`` (14) frame periods, about 200 ms: counted on the injected clock,
-scaled by ``speed`` for a virtual robot that runs faster than real time, and also
+scaled by ``time_scale`` for a virtual robot that runs faster than real time, and also
 counted in bytes (14 frames' worth of bytes without a valid frame), which holds at any
 speed. No valid frame for ``frame_timeout_s`` (the profile's ``link.frame_timeout_s``,
 2 s), whether the robot is silent or sends bytes that never make a frame, raises
@@ -107,7 +107,7 @@ class Link:
             tape that Safe mode takes for a cliff).
         clock: seconds, monotonic; injected so tests need no real time.
         opener: opens the port (default :func:`open_serial`); tests pass fakes.
-        speed: how much faster than real time the robot runs (a virtual one); scales
+        time_scale: how much faster than real time the robot runs (a virtual one); scales
             the watchdog's and the stall timeout's clock.
         watchdog_frames: frame periods without a valid frame before the wheels stop.
         watchdog_min_s: the watchdog's window in wall seconds at least, however fast
@@ -126,7 +126,7 @@ class Link:
         mode: OIMode = OIMode.FULL,
         clock: Callable[[], float] = time.monotonic,
         opener: Opener = open_serial,
-        speed: float = 1.0,
+        time_scale: float = 1.0,
         watchdog_frames: int = WATCHDOG_FRAMES,
         watchdog_min_s: float = 0.0,
         frame_timeout_s: float = 2.0,
@@ -138,7 +138,7 @@ class Link:
         self.mode = mode
         self._clock = clock
         self._opener = opener
-        self._speed = speed
+        self._time_scale = time_scale
         self._watchdog_frames = watchdog_frames
         self._watchdog_min_s = watchdog_min_s
         self._frame_timeout_s = frame_timeout_s
@@ -296,7 +296,7 @@ class Link:
         else:
             self._bytes_since_frame += len(chunk)
             self._watchdog(now, parser.frame_length)
-            if (now - self._last_frame_at) * self._speed >= self._frame_timeout_s:
+            if (now - self._last_frame_at) * self._time_scale >= self._frame_timeout_s:
                 self._stop_quietly()
                 raise LinkError(self._no_frame_message())
         return frames
@@ -320,7 +320,7 @@ class Link:
         self.send(oi.QueryList(ids))
         port = self._require_port()
         reply = b""
-        deadline = self._clock() + timeout_s / self._speed
+        deadline = self._clock() + timeout_s / self._time_scale
         while len(reply) < size:
             try:
                 reply += port.read(size - len(reply))
@@ -348,7 +348,7 @@ class Link:
         if not self._moving:
             return
         window_s = max(
-            self._watchdog_frames * oi.STREAM_PERIOD_S / self._speed, self._watchdog_min_s
+            self._watchdog_frames * oi.STREAM_PERIOD_S / self._time_scale, self._watchdog_min_s
         )
         late = now - self._last_frame_at >= window_s
         garbled = self._bytes_since_frame >= self._watchdog_frames * frame_length

@@ -4,8 +4,8 @@ It imports nothing, so the command line's parsers can name these in their help
 without loading the simulator.
 """
 
-FAST_SPEED = 50.0
+FAST_TIME_SCALE = 50.0
 """Simulated seconds per wall second of ``sim-robot --fast``, and of ``run --sim`` and
 ``record --sim`` unless ``--speed`` says otherwise."""
-MAX_SPEED = 1e6
+MAX_TIME_SCALE = 1e6
 """Served time scales (simulated seconds per wall second) are above 0 and below this."""

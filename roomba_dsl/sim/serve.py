@@ -2,7 +2,7 @@
 pseudo-terminal or TCP, paced by the wall clock.
 
 :func:`serve` runs a device on a pty (:class:`PtyEndpoint`) or a TCP port
-(:class:`TcpEndpoint`), pacing simulated time at ``speed`` times the wall clock;
+(:class:`TcpEndpoint`), pacing simulated time at ``time_scale`` times the wall clock;
 :func:`start_in_thread` does that in a background thread (``roomba-dsl run --sim``),
 and ``roomba-dsl sim-robot`` in its own process.
 """
@@ -30,7 +30,7 @@ from roomba_dsl.robot import oi
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.sim.device import PERIOD_S, VirtualRoomba
 from roomba_dsl.sim.floor import WheelCommand
-from roomba_dsl.sim.pace import MAX_SPEED
+from roomba_dsl.sim.pace import MAX_TIME_SCALE
 
 BACKLOG_FRAMES = 4
 """Faster than real time, the device waits for a reader this many frames behind."""
@@ -205,7 +205,7 @@ class ServeSummary:
     """True when a close_port fault ended the run."""
 
     @property
-    def speed(self) -> float:
+    def time_scale(self) -> float:
         return self.simulated_s / self.wall_s if self.wall_s > 0 else math.inf
 
 
@@ -213,14 +213,14 @@ def serve(
     device: VirtualRoomba,
     endpoint: Endpoint,
     *,
-    speed: float = 1.0,
+    time_scale: float = 1.0,
     stop: threading.Event | None = None,
     clock: Callable[[], float] = time.monotonic,
     ready: Callable[[str], None] | None = None,
 ) -> ServeSummary:
     """Run ``device`` on ``endpoint`` until ``stop`` is set or the port closes by a fault.
 
-    Simulated time advances one tick per 15 ms / ``speed`` of ``clock``, from the
+    Simulated time advances one tick per 15 ms / ``time_scale`` of ``clock``, from the
     client's first Start on (sim: an OI that is Off has nothing to simulate, so a
     scenario's times do not depend on how long a client takes to open the port). Faster than
     real time, the device also waits while the client is more than
@@ -240,21 +240,21 @@ def serve(
     waits in a row without a command it stops waiting until the next command, so a
     client that sets the wheels once and only reads costs those waits once.
 
-    ``ready`` is called with the endpoint's URL once ``speed`` is accepted, before
+    ``ready`` is called with the endpoint's URL once ``time_scale`` is accepted, before
     the first tick. The endpoint is closed on return (also on KeyboardInterrupt and
-    when ``speed`` is refused).
+    when ``time_scale`` is refused).
 
     Raises:
-        UsageError: ``speed`` is not above 0 and below :data:`MAX_SPEED`.
+        UsageError: ``time_scale`` is not above 0 and below :data:`MAX_TIME_SCALE`.
     """
     try:
-        _check_speed(speed)
+        _check_time_scale(time_scale)
     except UsageError:
         endpoint.close()
         raise
     if ready is not None:
         ready(endpoint.url)
-    tick_wall_s = PERIOD_S / speed
+    tick_wall_s = PERIOD_S / time_scale
     start = clock()
     origin = start  # wall time of tick 0; moved forward when the device waits
     done = 0
@@ -266,14 +266,18 @@ def serve(
             due = math.floor((now - origin) / tick_wall_s) - done
             if due > 0:
                 frame_bytes = oi.frame_length(device.stream_ids) if device.stream_ids else 0
-                if speed > 1 and frame_bytes and endpoint.backlog() > BACKLOG_FRAMES * frame_bytes:
+                if (
+                    time_scale > 1
+                    and frame_bytes
+                    and endpoint.backlog() > BACKLOG_FRAMES * frame_bytes
+                ):
                     due = 0
                 if device.mode is OIMode.OFF:
                     due = 0  # nothing to simulate before Start: scenario times count from it
                 if due > MAX_BURST_TICKS or due == 0:
                     origin = now - done * tick_wall_s  # let simulated time fall behind
                     due = min(due, MAX_BURST_TICKS)
-                throttle = speed > 1 and frame_bytes > 0
+                throttle = time_scale > 1 and frame_bytes > 0
                 for i in range(due):
                     if i:
                         # Catching up: the client's commands come first, and a client
@@ -365,7 +369,7 @@ class RunningRoomba:
     for ground truth). :meth:`stop` ends the thread and closes the port.
     """
 
-    def __init__(self, device: VirtualRoomba, endpoint: Endpoint, speed: float) -> None:
+    def __init__(self, device: VirtualRoomba, endpoint: Endpoint, time_scale: float) -> None:
         self.device = device
         self.url = endpoint.url
         self._stop = threading.Event()
@@ -374,7 +378,7 @@ class RunningRoomba:
 
         def run() -> None:
             try:
-                self.summary = serve(device, endpoint, speed=speed, stop=self._stop)
+                self.summary = serve(device, endpoint, time_scale=time_scale, stop=self._stop)
             except BaseException as exc:  # handed to the owner in stop()
                 self.error = exc
 
@@ -401,25 +405,25 @@ class RunningRoomba:
         self.stop()
 
 
-def _check_speed(speed: float) -> None:
+def _check_time_scale(time_scale: float) -> None:
     # The one check of a served time scale, whichever command asked for it.
-    if not 0 < speed < MAX_SPEED:  # also refuses NaN
+    if not 0 < time_scale < MAX_TIME_SCALE:  # also refuses NaN
         raise UsageError(
-            f"speed {speed:g}: simulated time per wall time must be above 0 and "
-            f"below {MAX_SPEED:g}",
+            f"speed {time_scale:g}: simulated time per wall time must be above 0 and "
+            f"below {MAX_TIME_SCALE:g}",
             hint="--speed 20 runs twenty times faster than real time",
         )
 
 
 def start_in_thread(
-    device: VirtualRoomba, *, speed: float = 1.0, transport: str = "pty", port: int = 0
+    device: VirtualRoomba, *, time_scale: float = 1.0, transport: str = "pty", port: int = 0
 ) -> RunningRoomba:
     """Serve ``device`` from a background thread on a new pty (or ``transport="tcp"``).
 
     Raises:
-        UsageError: ``speed`` is not above 0 and below :data:`MAX_SPEED` (before any
+        UsageError: ``time_scale`` is not above 0 and below :data:`MAX_TIME_SCALE` (before any
             thread or port exists).
     """
-    _check_speed(speed)
+    _check_time_scale(time_scale)
     endpoint: Endpoint = PtyEndpoint() if transport == "pty" else TcpEndpoint("127.0.0.1", port)
-    return RunningRoomba(device, endpoint, speed)
+    return RunningRoomba(device, endpoint, time_scale)
