@@ -46,7 +46,7 @@ from roomba_dsl.localize.calibrate import Calibration, TripInput, calibrate, mea
 from roomba_dsl.localize.profile import RobotProfile, load_profile
 from roomba_dsl.localize.reliabilities import TURNS, Reliabilities
 from roomba_dsl.localize.smoother import Smoother
-from roomba_dsl.localize.triplog import Segment, write_trip_log
+from roomba_dsl.localize.triplog import LogSegment, write_trip_log
 from roomba_dsl.map.generate import generate_grid
 from roomba_dsl.map.load import load_map, map_from_document
 from roomba_dsl.map.model import Map
@@ -233,7 +233,7 @@ def write_logs(folder: str, world: str, map_name: str, logs: list) -> None:
     os.makedirs(folder, exist_ok=True)
     for (source, segments), _ in logs:
         path = os.path.join(folder, f"{world}-{map_name}-{source}.jsonl")
-        write_trip_log(path, [Segment(action, samples) for action, samples in segments])
+        write_trip_log(path, [LogSegment(action, samples) for action, samples in segments])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,7 +17,7 @@ from roomba_dsl.localize.bayes import ACTIONS
 from roomba_dsl.localize.calibrate import calibrate
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.localize.reliabilities import TURNS
-from roomba_dsl.localize.triplog import Segment, write_trip_log
+from roomba_dsl.localize.triplog import LogSegment, write_trip_log
 from roomba_dsl.map.load import load_map
 from roomba_dsl.map.model import Map
 from tests.calibration_trips import PROFILE, TRUE_TABLE, walks, with_table
@@ -95,7 +95,7 @@ def floor_logs(tmp_path_factory: pytest.TempPathFactory, warehouse_map: Map) -> 
     files = []
     for name, segments, _ in walks(warehouse_map, truth, 6, 30):
         path = folder / f"{name}.jsonl"
-        write_trip_log(str(path), [Segment(a, s) for a, s in segments])
+        write_trip_log(str(path), [LogSegment(a, s) for a, s in segments])
         files.append(str(path))
     return files
 

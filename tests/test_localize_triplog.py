@@ -13,7 +13,7 @@ from hypothesis.extra import numpy as hnp
 
 from roomba_dsl.errors import TripLogError, UsageError
 from roomba_dsl.localize.triplog import (
-    Segment,
+    LogSegment,
     format_trip_log,
     parse_trip,
     parse_trip_log,
@@ -42,7 +42,7 @@ finite = st.floats(-1e4, 1e4, allow_nan=False)
 )
 def test_format_then_parse_round_trips(actions: list[Action], xy: np.ndarray) -> None:
     samples = np.column_stack([np.arange(len(xy)) * 0.015, xy])
-    segments = [Segment(None, samples)] + [Segment(a, samples + 1.0) for a in actions]
+    segments = [LogSegment(None, samples)] + [LogSegment(a, samples + 1.0) for a in actions]
     back = parse_trip_log("t.jsonl", format_trip_log(segments))
     assert [s.action for s in back] == [s.action for s in segments]
     for original, parsed in zip(segments, back, strict=True):
@@ -84,7 +84,9 @@ def test_a_log_knows_whether_its_run_ended() -> None:
 
 def test_files_are_written_and_read(tmp_path: Path) -> None:
     file = tmp_path / "trip.jsonl"
-    write_trip_log(str(file), [Segment(None, np.array(ROWS)), Segment(Action.BACK, np.array(ROWS))])
+    write_trip_log(
+        str(file), [LogSegment(None, np.array(ROWS)), LogSegment(Action.BACK, np.array(ROWS))]
+    )
     assert [s.action for s in read_trip_log(str(file))] == [None, Action.BACK]
     with pytest.raises(UsageError, match="no such trip log"):
         read_trip_log(str(tmp_path / "missing.jsonl"))

@@ -342,10 +342,10 @@ def test_events_sit_between_the_steps(paper_map: Map) -> None:
         for x in plan.timeline()
     ]
     assert kinds == [
-        ("Event", EventKind.WAIT, 1.0),
+        ("PlanEvent", EventKind.WAIT, 1.0),
         ("Step", None, None),
-        ("Event", EventKind.WAIT, 2.0),
-        ("Event", EventKind.STOP, None),
+        ("PlanEvent", EventKind.WAIT, 2.0),
+        ("PlanEvent", EventKind.STOP, None),
     ]
 
 

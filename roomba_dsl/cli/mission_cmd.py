@@ -20,11 +20,11 @@ from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
 from roomba_dsl.errors import DiagnosticsError
 from roomba_dsl.mission.model import (
     DriveTask,
-    Event,
     EventKind,
     FollowTask,
     GoTask,
     Plan,
+    PlanEvent,
     Step,
     Task,
     WaitTask,
@@ -196,7 +196,7 @@ def _step_row(step: Step) -> tuple[str, ...]:
     )
 
 
-def _event_text(event: Event) -> str:
+def _event_text(event: PlanEvent) -> str:
     if event.kind is EventKind.WAIT:
         return f"wait {event.seconds:g} s"
     return str(event.kind.value)

@@ -24,8 +24,7 @@ import numpy as np
 import numpy.typing as npt
 
 from roomba_dsl.errors import UsageError
-from roomba_dsl.localize.triplog import Segment as LogSegment
-from roomba_dsl.localize.triplog import format_record
+from roomba_dsl.localize.triplog import LogSegment, format_record
 from roomba_dsl.map.model import Action
 
 MAX_KEPT_PARTIALS = 1000

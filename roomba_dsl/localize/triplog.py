@@ -1,4 +1,4 @@
-"""Trip logs: JSON Lines of segments ▶ :class:`Segment` values, and back.
+"""Trip logs: JSON Lines of segments ▶ :class:`LogSegment` values, and back.
 
 One record per crossroad reached::
 
@@ -37,7 +37,7 @@ _ACTIONS = {action.word: action for action in Action}
 
 
 @dataclass(frozen=True, eq=False)
-class Segment:
+class LogSegment:
     """One segment record of a trip log.
 
     Attributes:
@@ -66,7 +66,7 @@ class TripLog:
             the run that wrote it was given it (None: no such record).
     """
 
-    segments: tuple[Segment, ...]
+    segments: tuple[LogSegment, ...]
     events: int = 0
     ended: bool = False
     map_file: str | None = None
@@ -81,7 +81,7 @@ def _reject_constant(name: str) -> float:
     raise ValueError(f"{name} is not a number JSON allows")
 
 
-def parse_trip_log(file: str, text: str) -> tuple[Segment, ...]:
+def parse_trip_log(file: str, text: str) -> tuple[LogSegment, ...]:
     """The segments of a trip log's text, in order (see :func:`parse_trip`)."""
     return parse_trip(file, text).segments
 
@@ -96,7 +96,7 @@ def parse_trip(file: str, text: str) -> TripLog:
             time going backwards, a null action after the first segment, or no
             segment at all; the message names ``file:line``.
     """
-    segments: list[Segment] = []
+    segments: list[LogSegment] = []
     events = 0
     ended = False
     map_file: str | None = None
@@ -140,7 +140,7 @@ def _record(file: str, number: int, line: str) -> dict[str, Any]:
     return record
 
 
-def _segment(file: str, number: int, record: dict[str, Any]) -> Segment:
+def _segment(file: str, number: int, record: dict[str, Any]) -> LogSegment:
     where = f"{file}:{number}"
     raw_action = record.get("action")
     action: Action | None = None
@@ -175,10 +175,10 @@ def _segment(file: str, number: int, record: dict[str, Any]) -> Segment:
             f"{where}: time goes backwards at sample {i} ({samples[i, 0]} < {samples[i - 1, 0]})"
         )
     extra = {k: v for k, v in record.items() if k not in ("action", "samples")}
-    return Segment(action, samples, MappingProxyType(extra), number)
+    return LogSegment(action, samples, MappingProxyType(extra), number)
 
 
-def read_trip_log(file: str) -> tuple[Segment, ...]:
+def read_trip_log(file: str) -> tuple[LogSegment, ...]:
     """The segments of a trip log file (see :func:`read_trip`)."""
     return read_trip(file).segments
 
@@ -201,7 +201,7 @@ def read_trip(file: str) -> TripLog:
     return parse_trip(file, text)
 
 
-def format_record(segment: Segment) -> str:
+def format_record(segment: LogSegment) -> str:
     """One JSON line for ``segment`` (extra keys first, then action and samples)."""
     record: dict[str, Any] = dict(segment.extra)
     record["action"] = segment.action.word if segment.action else None
@@ -212,11 +212,11 @@ def format_record(segment: Segment) -> str:
     return json.dumps(record, separators=(",", ":"), allow_nan=False)
 
 
-def format_trip_log(segments: Iterable[Segment]) -> str:
+def format_trip_log(segments: Iterable[LogSegment]) -> str:
     return "".join(format_record(s) + "\n" for s in segments)
 
 
-def write_trip_log(file: str, segments: Iterable[Segment]) -> None:
+def write_trip_log(file: str, segments: Iterable[LogSegment]) -> None:
     """Write a trip log atomically. Raises OSError for the caller to map."""
     write_text_atomic(file, format_trip_log(segments))
 

@@ -12,7 +12,7 @@ A mission compiles in two layers, both kept in the :class:`Plan`:
   step names the task it serves (``task``, an index into ``Plan.tasks``) and, for a
   ``go``, the goal still ahead of it (``goal``: the via points not yet reached). The
   non-driving tasks (``wait``, ``stop``, localizing after ``start unknown``) appear as
-  :class:`Event` s placed before a step index; :meth:`Plan.timeline` merges both.
+  :class:`PlanEvent` s placed before a step index; :meth:`Plan.timeline` merges both.
 
 Robot state between statements is the directed path it is arriving on. Steps chain:
 ``steps[i].depart_on == steps[i + 1].arrive_on``.
@@ -188,13 +188,13 @@ class EventKind(Enum):
     LOCALIZE = "localize"
     """Find out where the robot is (``start unknown``) before the next step."""
     WAIT = "wait"
-    """Stand still for ``Event.seconds``."""
+    """Stand still for ``PlanEvent.seconds``."""
     STOP = "stop"
     """Stop; the mission is over."""
 
 
 @dataclass(frozen=True, slots=True)
-class Event:
+class PlanEvent:
     """A non-driving task, done before step ``before_step`` (``len(steps)``: at the end)."""
 
     kind: EventKind
@@ -250,7 +250,7 @@ class Plan:
     start: str | None
     tasks: tuple[Task, ...]
     steps: tuple[Step, ...]
-    events: tuple[Event, ...] = ()
+    events: tuple[PlanEvent, ...] = ()
     cost: Cost = DEFAULT_COST
     start_assumed: bool = False
     localize_first: bool = False
@@ -277,9 +277,9 @@ class Plan:
             return self.steps[-1].depart_on
         return self.start
 
-    def timeline(self) -> tuple[Step | Event, ...]:
+    def timeline(self) -> tuple[Step | PlanEvent, ...]:
         """Steps and events in the order the robot does them."""
-        out: list[Step | Event] = []
+        out: list[Step | PlanEvent] = []
         events = sorted(self.events, key=lambda e: (e.before_step, e.task))
         i = 0
         for k, step in enumerate(self.steps):

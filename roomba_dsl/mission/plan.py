@@ -27,13 +27,13 @@ from roomba_dsl.mission.model import (
     DEFAULT_COST,
     Cost,
     DriveTask,
-    Event,
     EventKind,
     FollowTask,
     Goal,
     GoTask,
     LocalizeTask,
     Plan,
+    PlanEvent,
     Step,
     StopTask,
     Task,
@@ -206,7 +206,7 @@ class _Planner:
         self.tasks = tasks
         self.graph = planning_graph(map_)
         self.steps: list[Step] = []
-        self.events: list[Event] = []
+        self.events: list[PlanEvent] = []
         self.errors: list[Diagnostic] = []
         self.warnings: list[Diagnostic] = list(warnings)
         self._seen: set[tuple[str, Span]] = set()
@@ -314,12 +314,12 @@ class _Planner:
                 return
             match task:
                 case LocalizeTask():
-                    self.events.append(Event(EventKind.LOCALIZE, len(self.steps), index))
+                    self.events.append(PlanEvent(EventKind.LOCALIZE, len(self.steps), index))
                     state = _Lost(localizing=True)
                 case WaitTask(seconds=seconds):
-                    self.events.append(Event(EventKind.WAIT, len(self.steps), index, seconds))
+                    self.events.append(PlanEvent(EventKind.WAIT, len(self.steps), index, seconds))
                 case StopTask():
-                    self.events.append(Event(EventKind.STOP, len(self.steps), index))
+                    self.events.append(PlanEvent(EventKind.STOP, len(self.steps), index))
                     return
                 case GoTask():
                     state = self._go(index, task, state)

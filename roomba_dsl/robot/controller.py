@@ -122,7 +122,7 @@ STOPPING_EVENTS = frozenset(
 
 
 @dataclass(frozen=True, slots=True)
-class Event:
+class ControllerEvent:
     """One event, with a note for a person where there is something to say."""
 
     kind: EventKind
@@ -228,7 +228,7 @@ class StepResult:
     state: ControllerState
     left_mm_s: float
     right_mm_s: float
-    events: tuple[Event, ...] = ()
+    events: tuple[ControllerEvent, ...] = ()
 
 
 _MOVING = frozenset({Mode.FOLLOW, Mode.APPROACH, Mode.TURN, Mode.SEARCH})
@@ -331,15 +331,15 @@ def step(state: ControllerState, frame: Frame, config: ControllerConfig) -> Step
             replace(s, obstacle=True, clear_frames=0),
             0.0,
             0.0,
-            (Event(EventKind.OBSTACLE, f"obstacle ahead ({what}): waiting"),),
+            (ControllerEvent(EventKind.OBSTACLE, f"obstacle ahead ({what}): waiting"),),
         )
-    events: tuple[Event, ...] = ()
+    events: tuple[ControllerEvent, ...] = ()
     if s.obstacle:
         if s.clear_frames + 1 < config.clear_frames:
             return StepResult(replace(s, clear_frames=s.clear_frames + 1), 0.0, 0.0)
         # The line was out of sight while standing: do not count that as lost.
         s = replace(s, obstacle=False, clear_frames=0, line_seen_m=s.travel_m)
-        events = (Event(EventKind.OBSTACLE_GONE, "the obstacle is gone: going on"),)
+        events = (ControllerEvent(EventKind.OBSTACLE_GONE, "the obstacle is gone: going on"),)
 
     line = (
         signals[0] < config.line_threshold,
@@ -388,7 +388,7 @@ def _step_follow(s: ControllerState, line: _Line, config: ControllerConfig) -> S
         direction = s.line_side or 1
         search = replace(search, turn_dir=direction)
         turn = config.turn_speed_mm_s * direction
-        return StepResult(search, -turn, turn, (Event(EventKind.SEARCH, note),))
+        return StepResult(search, -turn, turn, (ControllerEvent(EventKind.SEARCH, note),))
     dv = config.dv_mm_s
     if front_left and not front_right:  # the line is to the left: slow the left wheel
         return StepResult(s, speed - dv, speed + dv)
@@ -406,12 +406,14 @@ def _step_approach(s: ControllerState, line: _Line, config: ControllerConfig) ->
         return StepResult(s, config.speed_mm_s, config.speed_mm_s)
     if seen_left and seen_right:
         stopped = replace(s, mode=Mode.AT_CROSSROAD, seen_left=False, seen_right=False)
-        return StepResult(stopped, 0.0, 0.0, (Event(EventKind.CROSSROAD),))
+        return StepResult(stopped, 0.0, 0.0, (ControllerEvent(EventKind.CROSSROAD),))
     direction = 1 if seen_left else -1
     turn = _turn(replace(s, seen_left=False, seen_right=False), direction, config.corner_gate_rad)
     side = "left" if direction > 0 else "right"
     speed = config.turn_speed_mm_s * direction
-    return StepResult(turn, -speed, speed, (Event(EventKind.CORNER, f"a corner to the {side}"),))
+    return StepResult(
+        turn, -speed, speed, (ControllerEvent(EventKind.CORNER, f"a corner to the {side}"),)
+    )
 
 
 def _step_turn(s: ControllerState, line: _Line, config: ControllerConfig) -> StepResult:
@@ -424,7 +426,7 @@ def _step_turn(s: ControllerState, line: _Line, config: ControllerConfig) -> Ste
         elif s.leading_seen and not (line[1] or line[2]):
             done = _follow(s, config)
             speed = config.speed_mm_s
-            return StepResult(done, speed, speed, (Event(EventKind.TURN_DONE),))
+            return StepResult(done, speed, speed, (ControllerEvent(EventKind.TURN_DONE),))
     if turned >= config.turn_limit_rad:
         return _halt(
             s,
@@ -438,7 +440,7 @@ def _step_turn(s: ControllerState, line: _Line, config: ControllerConfig) -> Ste
 def _step_search(s: ControllerState, line: _Line, config: ControllerConfig) -> StepResult:
     if line[1] or line[2]:
         found = replace(s, mode=Mode.FOLLOW, line_seen_m=s.travel_m)
-        return StepResult(found, 0.0, 0.0, (Event(EventKind.LINE_FOUND),))
+        return StepResult(found, 0.0, 0.0, (ControllerEvent(EventKind.LINE_FOUND),))
     swept = (s.rotation_rad - s.mark_rad) * s.turn_dir
     direction = s.turn_dir
     if s.search_phase == 0 and swept >= config.search_rad:
@@ -483,7 +485,7 @@ def _turn(s: ControllerState, direction: int, gate_rad: float) -> ControllerStat
 
 def _halt(s: ControllerState, kind: EventKind, detail: str) -> StepResult:
     return StepResult(
-        replace(s, mode=Mode.STOPPED, obstacle=False), 0.0, 0.0, (Event(kind, detail),)
+        replace(s, mode=Mode.STOPPED, obstacle=False), 0.0, 0.0, (ControllerEvent(kind, detail),)
     )
 
 

@@ -38,7 +38,13 @@ from roomba_dsl.localize.odometry import Pose, samples_from_counts
 from roomba_dsl.localize.profile import RobotProfile
 from roomba_dsl.map.model import Action, Turn
 from roomba_dsl.robot import controller as ctl
-from roomba_dsl.robot.controller import ControllerConfig, ControllerState, Event, EventKind, Mode
+from roomba_dsl.robot.controller import (
+    ControllerConfig,
+    ControllerEvent,
+    ControllerState,
+    EventKind,
+    Mode,
+)
 from roomba_dsl.robot.link import SENSOR_PACKETS, Link
 from roomba_dsl.robot.oi import Frame
 
@@ -62,7 +68,7 @@ class RobotEvent:
     """A controller event as the robot saw it, for live progress."""
 
     time_s: float
-    event: Event
+    event: ControllerEvent
 
 
 class OIRobot:
@@ -229,7 +235,7 @@ class OIRobot:
             self._pending.reverse()
         return self._pending.pop()
 
-    def _step(self, frame: Frame) -> tuple[Event, ...]:
+    def _step(self, frame: Frame) -> tuple[ControllerEvent, ...]:
         result = ctl.step(self.state, frame, self.config)
         self._state = state = result.state
         self.frames += 1

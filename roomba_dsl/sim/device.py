@@ -29,7 +29,7 @@ from roomba_dsl.localize.profile import OdometryParams
 from roomba_dsl.map.model import Map
 from roomba_dsl.robot import oi
 from roomba_dsl.robot.oi import OIMode, Opcode
-from roomba_dsl.sim.floor import Floor, FloorState, Pose, Reading, WheelCommand, start_pose
+from roomba_dsl.sim.floor import Floor, FloorPose, FloorState, Reading, WheelCommand, start_pose
 from roomba_dsl.sim.scenario import DEFAULT_SCENARIO, MAX_SEED, Fault, FaultKind, Scenario
 
 PERIOD_S = oi.STREAM_PERIOD_S
@@ -72,7 +72,9 @@ class VirtualRoomba:
         UsageError: the scenario's seed is not one (a negative ``--seed``).
     """
 
-    def __init__(self, floor: Floor, start: Pose, scenario: Scenario = DEFAULT_SCENARIO) -> None:
+    def __init__(
+        self, floor: Floor, start: FloorPose, scenario: Scenario = DEFAULT_SCENARIO
+    ) -> None:
         if not 0 <= scenario.seed <= MAX_SEED:  # a scenario file's is checked; --seed is not
             raise UsageError(
                 f"seed {scenario.seed}: a seed is a whole number from 0 to {MAX_SEED}",

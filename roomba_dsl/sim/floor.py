@@ -94,7 +94,7 @@ class Obstacle:
 
 
 @dataclass(frozen=True, slots=True)
-class Pose:
+class FloorPose:
     """Where the robot's centre is and where it faces (radians, counter-clockwise from +x)."""
 
     x_m: float
@@ -120,7 +120,7 @@ class FloorState:
     ``ground_mm`` is how far the centre really moved in the last step (for stasis).
     """
 
-    pose: Pose
+    pose: FloorPose
     time_s: float = 0.0
     left_counts: float = 0.0
     right_counts: float = 0.0
@@ -251,7 +251,7 @@ class Floor:
         moved = math.hypot(x - pose.x_m, y - pose.y_m) * 1000.0
         along = (x - pose.x_m) * math.cos(mid) + (y - pose.y_m) * math.sin(mid)
         return FloorState(
-            pose=Pose(x, y, heading),
+            pose=FloorPose(x, y, heading),
             time_s=state.time_s + dt_s,
             left_counts=counts_l,
             right_counts=counts_r,
@@ -395,7 +395,7 @@ DEFAULT_ON_PATH_M = 0.3
 """How far along a directed path ``--start d1`` puts the robot: past the crossroad's tape."""
 
 
-def start_pose(world: Map, start: str) -> Pose:
+def start_pose(world: Map, start: str) -> FloorPose:
     """The pose a start spec names.
 
     ``d1`` or ``d1@0.5``: on directed path ``d1``, that many metres along it (default
@@ -425,7 +425,7 @@ def start_pose(world: Map, start: str) -> Pose:
                 f"--start {start}: no path leaves {name} through {branch.name}", hint=f"try {have}"
             )
         (x0, y0), (x1, y1) = departing.geometry[0], departing.geometry[1]
-        return Pose(x0, y0, math.atan2(y1 - y0, x1 - x0))
+        return FloorPose(x0, y0, math.atan2(y1 - y0, x1 - x0))
     name, _, along = start.partition("@")
     if name not in world.directed_paths:
         raise UsageError(
@@ -450,7 +450,7 @@ def start_pose(world: Map, start: str) -> Pose:
     return point_along(path.geometry, distance)
 
 
-def point_along(line: Sequence[Point], distance_m: float) -> Pose:
+def point_along(line: Sequence[Point], distance_m: float) -> FloorPose:
     """The pose ``distance_m`` along a polyline, facing along it."""
     left = distance_m
     for (x0, y0), (x1, y1) in itertools.pairwise(line):
@@ -460,7 +460,7 @@ def point_along(line: Sequence[Point], distance_m: float) -> Pose:
         heading = math.atan2(y1 - y0, x1 - x0)
         if left <= seg:
             t = left / seg
-            return Pose(x0 + t * (x1 - x0), y0 + t * (y1 - y0), heading)
+            return FloorPose(x0 + t * (x1 - x0), y0 + t * (y1 - y0), heading)
         left -= seg
     (x0, y0), (x1, y1) = line[-2], line[-1]
-    return Pose(x1, y1, math.atan2(y1 - y0, x1 - x0))
+    return FloorPose(x1, y1, math.atan2(y1 - y0, x1 - x0))

@@ -19,7 +19,7 @@ import numpy as np
 
 from roomba_dsl.localize.odometry import Pose
 from roomba_dsl.localize.profile import RobotProfile
-from roomba_dsl.localize.triplog import Segment
+from roomba_dsl.localize.triplog import LogSegment
 from roomba_dsl.map.model import Action, Map
 from roomba_dsl.sim.noise import DEFAULT_NOISE, NoiseModel, Track, drive_segment
 
@@ -28,7 +28,7 @@ from roomba_dsl.sim.noise import DEFAULT_NOISE, NoiseModel, Track, drive_segment
 class Trip:
     """Segments with what really happened: ``truth[k]`` is the path driven in segment k."""
 
-    segments: tuple[Segment, ...]
+    segments: tuple[LogSegment, ...]
     truth: tuple[str, ...]
 
 
@@ -75,12 +75,12 @@ def drive_route(
         raise ValueError("one action per segment")
     if track is None:
         track = Track(start_pose(map_, route[0]))
-    segments: list[Segment] = []
+    segments: list[LogSegment] = []
     for name, action in zip(route, actions, strict=True):
         samples, track = drive_segment(
             map_.directed_paths[name].geometry, track, rng, profile, model
         )
-        segments.append(Segment(action, samples))
+        segments.append(LogSegment(action, samples))
     return Trip(tuple(segments), tuple(route)), track
 
 

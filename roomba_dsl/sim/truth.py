@@ -16,13 +16,13 @@ import math
 from collections.abc import Callable
 
 from roomba_dsl.map.model import Branch, Map, Turn
-from roomba_dsl.sim.floor import Pose
+from roomba_dsl.sim.floor import FloorPose
 
 NEAR_CROSSROAD_M = 0.3
 """A robot farther than this from every crossroad is not at one (the truth is None)."""
 
 
-def arrived_on(world: Map, pose: Pose) -> str | None:
+def arrived_on(world: Map, pose: FloorPose) -> str | None:
     """The directed path a robot standing at ``pose`` over a crossroad came in on.
 
     None when it is not near a crossroad, or no path arrives through the branch
@@ -48,7 +48,7 @@ class FloorTruth:
         pose: returns the robot's true pose now.
     """
 
-    def __init__(self, world: Map, pose: Callable[[], Pose]) -> None:
+    def __init__(self, world: Map, pose: Callable[[], FloorPose]) -> None:
         self._world = world
         self._pose = pose
         self._last: str | None = None

@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from roomba_dsl.localize.profile import RobotProfile
 from roomba_dsl.localize.shape import Resampled
-from roomba_dsl.localize.triplog import Segment
+from roomba_dsl.localize.triplog import LogSegment
 from roomba_dsl.map.model import Action, Map, Point
 from roomba_dsl.sim.noise import (
     DEFAULT_NOISE,
@@ -140,8 +140,8 @@ def drive_route(
         raise ValueError("one action per segment")
     if track is None:
         track = Track(start_pose(the_map, route[0]))
-    segments: list[Segment] = []
+    segments: list[LogSegment] = []
     for name, action in zip(route, actions, strict=True):
         samples, track = world.drive(the_map.directed_paths[name].geometry, track, rng, profile)
-        segments.append(Segment(action, samples))
+        segments.append(LogSegment(action, samples))
     return Trip(tuple(segments), tuple(route)), track
