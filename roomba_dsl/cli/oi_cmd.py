@@ -107,9 +107,9 @@ def _sim_robot(args: argparse.Namespace) -> int:
     from roomba_dsl.sim.serve import Endpoint, PtyEndpoint, TcpEndpoint, serve
 
     tcp = _parse_tcp(args.tcp) if args.tcp else None
-    world = load_map(args.map)
-    scenario = scenario_for_run(args.scenario, world, args.seed)
-    device = build_device(world, args.start or default_start(world), scenario)
+    the_map = load_map(args.map)
+    scenario = scenario_for_run(args.scenario, the_map, args.seed)
+    device = build_device(the_map, args.start or default_start(the_map), scenario)
     endpoint: Endpoint = TcpEndpoint(*tcp) if tcp else PtyEndpoint()
     time_scale = FAST_TIME_SCALE if args.fast else args.speed
 

@@ -96,19 +96,19 @@ ACTIONS: tuple[Action, ...] = tuple(Action)
 _ACTION_CODE = {action: a for a, action in enumerate(ACTIONS)}
 
 
-def build_transitions(map_: Map, names: tuple[str, ...]) -> Mapping[Action, Transitions]:
+def build_transitions(the_map: Map, names: tuple[str, ...]) -> Mapping[Action, Transitions]:
     """The reverse transition table of every action, from :meth:`Map.exits`.
 
     All actions share one width W (padding has ``prob == 0``), so the tables stack
     into one ``(A, N, W)`` array for trials that commanded different actions.
     """
-    src, prob = _transition_tables(map_, names)
+    src, prob = _transition_tables(the_map, names)
     return MappingProxyType(
         {action: Transitions(src[a], prob[a]) for a, action in enumerate(ACTIONS)}
     )
 
 
-def _transition_tables(map_: Map, names: tuple[str, ...]) -> tuple[IntArray, FloatArray]:
+def _transition_tables(the_map: Map, names: tuple[str, ...]) -> tuple[IntArray, FloatArray]:
     """``(A, N, W)`` source indices and probabilities of every action's reverse table.
 
     ``Map.exits(arrive_on, action)`` is the same, turn for turn, at arrivals of one
@@ -121,21 +121,21 @@ def _transition_tables(map_: Map, names: tuple[str, ...]) -> tuple[IntArray, Flo
     """
     n = len(names)
     index = {name: i for i, name in enumerate(names)}
-    crossroad_ids = {name: c for c, name in enumerate(map_.crossroads)}
+    crossroad_ids = {name: c for c, name in enumerate(the_map.crossroads)}
     # Departing path index by (crossroad, branch), -1 where the branch has no path.
     departing = np.full((len(crossroad_ids), 4), -1, dtype=np.intp)
     for name, c in crossroad_ids.items():
-        for dp in map_.departing(name):
+        for dp in the_map.departing(name):
             departing[c, dp.departs.branch.index] = index[dp.name]
     kinds: dict[tuple[ExitShape, Branch], int] = {}
     representative: list[str] = []
     kind_of = np.empty(n, dtype=np.intp)
     at = np.empty(n, dtype=np.intp)
     for i, name in enumerate(names):
-        dp = map_.directed_paths[name]
+        dp = the_map.directed_paths[name]
         crossroad = dp.destination
         # The exit shape gives the exits' turns; with the arrival branch, their branches.
-        key = (map_.exit_shape(name), dp.arrives.branch)
+        key = (the_map.exit_shape(name), dp.arrives.branch)
         kind = kinds.get(key)
         if kind is None:
             kind = kinds[key] = len(representative)
@@ -148,7 +148,7 @@ def _transition_tables(map_: Map, names: tuple[str, ...]) -> tuple[IntArray, Flo
         exit_branch = np.full((len(representative), 4), -1, dtype=np.intp)
         exit_p = np.zeros((len(representative), 4))
         for kind, name in enumerate(representative):
-            for w, ex in enumerate(map_.exits(name, action)):
+            for w, ex in enumerate(the_map.exits(name, action)):
                 exit_branch[kind, w] = ex.depart_on.departs.branch.index
                 exit_p[kind, w] = ex.p
         branch = exit_branch[kind_of]  # (N, 4)
@@ -553,33 +553,33 @@ class Localizer:
 
     @classmethod
     def build(
-        cls, map_: Map, profile: RobotProfile, sparse_params: SparseParams | None = None
+        cls, the_map: Map, profile: RobotProfile, sparse_params: SparseParams | None = None
     ) -> Localizer:
-        """Precompute the state order, reverse transitions and reference bank of ``map_``.
+        """Precompute the state order, reverse transitions and reference bank of ``the_map``.
 
         Args:
             sparse_params: when :meth:`step` may step over the support (default
                 :class:`SparseParams`).
         """
-        names = tuple(map_.directed_paths)
+        names = tuple(the_map.directed_paths)
         index = {name: i for i, name in enumerate(names)}
-        crossroads = tuple(map_.crossroads)
+        crossroads = tuple(the_map.crossroads)
         where = {name: i for i, name in enumerate(crossroads)}
         destination = np.array(
-            [where[map_.directed_paths[n].destination] for n in names], dtype=np.intp
+            [where[the_map.directed_paths[n].destination] for n in names], dtype=np.intp
         )
         starts: dict[str, tuple[int, ...]] = {
-            c: tuple(index[dp.name] for dp in map_.departing(c)) for c in crossroads
+            c: tuple(index[dp.name] for dp in the_map.departing(c)) for c in crossroads
         }
-        for station, crossroad in map_.stations.items():
+        for station, crossroad in the_map.stations.items():
             starts.setdefault(station, starts[crossroad])
         for name in names:
             starts.setdefault(name, (index[name],))
-        src, prob = _transition_tables(map_, names)
+        src, prob = _transition_tables(the_map, names)
         arrivals, arrival_weight = _arrival_table(destination, len(crossroads))
         arrival_counts = np.bincount(destination, minlength=len(crossroads))
         params = profile.localization
-        bank = ReferenceBank.build(map_, params.resample_points)
+        bank = ReferenceBank.build(the_map, params.resample_points)
         return cls(
             names=names,
             index=MappingProxyType(index),
@@ -595,7 +595,7 @@ class Localizer:
             _prob=prob,
             _arrivals=arrivals,
             _arrival_weight=arrival_weight,
-            turn_geometry=TurnGeometry.build(map_, names),
+            turn_geometry=TurnGeometry.build(the_map, names),
             rotation=RotationLikelihood.from_params(params),
             _arrival_counts=arrival_counts,
             _by_arrivals=np.lexsort((np.arange(len(crossroads)), -arrival_counts)),

@@ -144,16 +144,16 @@ def build_map_document(
             problem at once, code M212, each naming its file and line).
     """
     data = read_input_bytes(source_file, "map file", limit=MAX_BYTES + 1)
-    map_ = load_map_bytes(source_file, data)
+    the_map = load_map_bytes(source_file, data)
     located, diagnostics = load_yaml(source_file, data)
     if located is None:  # pragma: no cover - load_map_bytes has already raised
         raise MapError(diagnostics)
     if not os.path.isdir(recordings_dir):
         raise UsageError(f"{recordings_dir}: no such folder of recordings")
-    problems: list[Diagnostic] = _unknown_files(map_, recordings_dir)
+    problems: list[Diagnostic] = _unknown_files(the_map, recordings_dir)
     lines: dict[str, FloatArray] = {}
     reports: list[PathReport] = []
-    for name, dp in map_.directed_paths.items():
+    for name, dp in the_map.directed_paths.items():
         file = os.path.join(recordings_dir, f"{name}.csv")
         if not os.path.isfile(file):
             problems.append(
@@ -171,7 +171,7 @@ def build_map_document(
             problems.append(Diagnostic("M212", str(exc), None, "record it again"))
             continue
         placed = place_on(samples[:, 1:3], dp.geometry)
-        arrival = map_.crossroads[dp.destination].position
+        arrival = the_map.crossroads[dp.destination].position
         end_error = math.dist(placed[-1], arrival)
         if close_ends:
             placed = close_end(placed, arrival)
@@ -190,7 +190,7 @@ def build_map_document(
         )
     if problems:
         raise MapError(problems)
-    document = _with_geometry(located.value, map_, lines)
+    document = _with_geometry(located.value, the_map, lines)
     _check(document, source_file, close_ends)
     return BuildResult(document, tuple(reports))
 
@@ -211,18 +211,18 @@ def write_built_map(result: BuildResult, out_file: str, recordings_dir: str) -> 
         raise UsageError(f"{out_file}: cannot write: {exc.strerror or exc}") from exc
 
 
-def _unknown_files(map_: Map, folder: str) -> list[Diagnostic]:
+def _unknown_files(the_map: Map, folder: str) -> list[Diagnostic]:
     out = []
     for entry in sorted(os.listdir(folder)):
         stem, ext = os.path.splitext(entry)
-        if ext.lower() != ".csv" or stem in map_.directed_paths:
+        if ext.lower() != ".csv" or stem in the_map.directed_paths:
             continue
-        close = closest(stem, map_.directed_paths)
+        close = closest(stem, the_map.directed_paths)
         out.append(
             Diagnostic(
                 "M212",
                 f"{os.path.join(folder, entry)}: {stem!r} is not a directed path "
-                f"of map {map_.name!r}",
+                f"of map {the_map.name!r}",
                 None,
                 f"did you mean {close}.csv?"
                 if close is not None
@@ -241,7 +241,7 @@ def _dedupe(xy: FloatArray) -> FloatArray:
 
 
 def _with_geometry(
-    source: Mapping[str, Any], map_: Map, lines: Mapping[str, FloatArray]
+    source: Mapping[str, Any], the_map: Map, lines: Mapping[str, FloatArray]
 ) -> dict[str, Any]:
     document = dict(source)
     paths: dict[str, Any] = {}

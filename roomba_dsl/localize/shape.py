@@ -213,10 +213,10 @@ class ReferenceBank:
         return int(self.shapes.shape[1])
 
     @classmethod
-    def build(cls, map_: Map, points: int) -> ReferenceBank:
+    def build(cls, the_map: Map, points: int) -> ReferenceBank:
         """Resample every directed path's reference geometry to ``points`` points."""
-        names = tuple(map_.directed_paths)
-        geometries = [map_.directed_paths[n].geometry for n in names]
+        names = tuple(the_map.directed_paths)
+        geometries = [the_map.directed_paths[n].geometry for n in names]
         canon = np.empty((len(names), points, 2))
         # Batched by the number of geometry points (a grid has a handful of kinds).
         by_size: dict[int, list[int]] = {}
@@ -225,7 +225,7 @@ class ReferenceBank:
         for members in by_size.values():
             stacked = np.array([geometries[i] for i in members], dtype=float)
             canon[members] = canonical_shapes(resample_batch(stacked, points))
-        lengths = np.array([map_.directed_paths[n].length_m for n in names])
+        lengths = np.array([the_map.directed_paths[n].length_m for n in names])
         return cls.from_shapes(names, canon, lengths)
 
     @classmethod

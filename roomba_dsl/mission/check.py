@@ -81,14 +81,14 @@ class CheckedMission:
     unknown_before: Mapping[int, str | None] = field(default_factory=dict)
 
 
-def check_mission(mission: ast.Mission, map_: Map) -> CheckedMission:
-    """Resolve and check ``mission`` against ``map_``; never raises for a bad mission."""
-    return _Checker(map_).check(mission)
+def check_mission(mission: ast.Mission, the_map: Map) -> CheckedMission:
+    """Resolve and check ``mission`` against ``the_map``; never raises for a bad mission."""
+    return _Checker(the_map).check(mission)
 
 
 class _Checker:
-    def __init__(self, map_: Map) -> None:
-        self.map = map_
+    def __init__(self, the_map: Map) -> None:
+        self.map = the_map
         self.errors: list[Diagnostic] = []
         self.warnings: list[Diagnostic] = []
         self._suggestions = 0

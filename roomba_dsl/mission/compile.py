@@ -25,21 +25,21 @@ from roomba_dsl.mission.parse import parse_mission
 from roomba_dsl.mission.plan import build_plan_checked
 
 
-def compile_mission(text: str, map_: Map, *, file: str = "<mission>") -> Plan:
-    """Compile mission ``text`` (named ``file`` in diagnostics) against ``map_``.
+def compile_mission(text: str, the_map: Map, *, file: str = "<mission>") -> Plan:
+    """Compile mission ``text`` (named ``file`` in diagnostics) against ``the_map``.
 
     Raises:
         MissionSyntaxError: the text does not parse.
         MissionError: the mission does not fit the map; every problem, with spans.
     """
-    return compile_parsed(parse_mission(text, file), map_)
+    return compile_parsed(parse_mission(text, file), the_map)
 
 
-def compile_parsed(mission: ast.Mission, map_: Map) -> Plan:
+def compile_parsed(mission: ast.Mission, the_map: Map) -> Plan:
     """Like :func:`compile_mission` for a mission already parsed."""
-    checked = check_mission(mission, map_)
+    checked = check_mission(mission, the_map)
     try:
-        plan = build_plan_checked(map_, checked)
+        plan = build_plan_checked(the_map, checked)
     except MissionError as exc:
         raise MissionError(_in_order([*checked.errors, *exc.diagnostics])) from None
     if checked.errors:

@@ -71,7 +71,7 @@ _State = _At | _Arriving | _Lost
 
 
 def build_plan(
-    map_: Map,
+    the_map: Map,
     tasks: Sequence[Task],
     *,
     start: str | None,
@@ -93,7 +93,7 @@ def build_plan(
         MissionError: every problem found (E301-E307), each with its statement's span.
     """
     return _build(
-        map_,
+        the_map,
         tasks,
         start=start,
         assume_start=assume_start,
@@ -104,14 +104,14 @@ def build_plan(
     )
 
 
-def build_plan_checked(map_: Map, checked: CheckedMission) -> Plan:
+def build_plan_checked(the_map: Map, checked: CheckedMission) -> Plan:
     """The plan of a checked mission (its errors are the caller's to report too).
 
     Raises:
         MissionError: the planner's problems (E301-E307, and warnings are kept).
     """
     return _build(
-        map_,
+        the_map,
         checked.tasks,
         start=checked.start,
         assume_start=checked.start is None
@@ -125,7 +125,7 @@ def build_plan_checked(map_: Map, checked: CheckedMission) -> Plan:
 
 
 def _build(
-    map_: Map,
+    the_map: Map,
     tasks: Sequence[Task],
     *,
     start: str | None,
@@ -135,7 +135,7 @@ def _build(
     first_task: int,
     unknown_before: Mapping[int, str | None],
 ) -> Plan:
-    planner = _Planner(map_, tasks, warnings)
+    planner = _Planner(the_map, tasks, warnings)
     planner.unknown_before = unknown_before
     state: _State
     if start is not None:
@@ -156,7 +156,7 @@ def _build(
     length = sum(planner.graph.length_m(s.depart_on) for s in planner.steps)
     p_success, log10_p_success = success_odds(s.p for s in planner.steps)
     return Plan(
-        map_name=map_.name,
+        map_name=the_map.name,
         start=start,
         tasks=tuple(tasks),
         steps=tuple(planner.steps),
@@ -172,7 +172,7 @@ def _build(
 
 
 def continue_plan(
-    map_: Map, plan: Plan, arrive_on: str, *, task: int, goal: Goal | None = None
+    the_map: Map, plan: Plan, arrive_on: str, *, task: int, goal: Goal | None = None
 ) -> Plan:
     """The rest of ``plan`` from task ``task`` on, for a robot really arriving on ``arrive_on``.
 
@@ -193,7 +193,7 @@ def continue_plan(
         if isinstance(first, GoTask):
             tasks[task] = GoTask(None, goal or first.goal, first.span)
     try:
-        return build_plan(map_, tasks, start=arrive_on, cost=plan.cost, first_task=task)
+        return build_plan(the_map, tasks, start=arrive_on, cost=plan.cost, first_task=task)
     except MissionError as exc:
         raise PlanError(exc.diagnostics[0].message) from exc
 
@@ -201,10 +201,10 @@ def continue_plan(
 class _Planner:
     """Runs the tasks over the robot's state, collecting steps, events and problems."""
 
-    def __init__(self, map_: Map, tasks: Sequence[Task], warnings: Iterable[Diagnostic]) -> None:
-        self.map = map_
+    def __init__(self, the_map: Map, tasks: Sequence[Task], warnings: Iterable[Diagnostic]) -> None:
+        self.map = the_map
         self.tasks = tasks
-        self.graph = planning_graph(map_)
+        self.graph = planning_graph(the_map)
         self.steps: list[Step] = []
         self.events: list[PlanEvent] = []
         self.errors: list[Diagnostic] = []

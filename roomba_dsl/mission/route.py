@@ -81,11 +81,11 @@ def _weight_terms(action: Action, p: float) -> tuple[tuple[float, float], ...]:
     return ((log_cost, TIE_BREAK), (TIE_BREAK * log_cost, 1.0), (turns, TIE_BREAK))
 
 
-def route_cost(steps: Iterable[Step], cost: Cost, map_: Map) -> float:
+def route_cost(steps: Iterable[Step], cost: Cost, the_map: Map) -> float:
     """The weight of ``steps`` under ``cost`` as the search sees it (tie-breaker included)."""
     at = _WEIGHT_AT[cost]
     return sum(
-        edge_weights(s.action, s.p, map_.directed_path(s.depart_on).length_m)[at] for s in steps
+        edge_weights(s.action, s.p, the_map.directed_path(s.depart_on).length_m)[at] for s in steps
     )
 
 
@@ -152,16 +152,16 @@ class PlanningGraph:
     weighted lists the searches run on are made once per cost.
     """
 
-    def __init__(self, map_: Map) -> None:
-        self.map_name = map_.name
-        self._dest = {name: dp.destination for name, dp in map_.directed_paths.items()}
-        self._origin = {name: dp.origin for name, dp in map_.directed_paths.items()}
-        self._length = {name: dp.length_m for name, dp in map_.directed_paths.items()}
-        self._arriving = {c: tuple(d.name for d in map_.arriving(c)) for c in map_.crossroads}
-        self._positions = {name: c.position for name, c in map_.crossroads.items()}
+    def __init__(self, the_map: Map) -> None:
+        self.map_name = the_map.name
+        self._dest = {name: dp.destination for name, dp in the_map.directed_paths.items()}
+        self._origin = {name: dp.origin for name, dp in the_map.directed_paths.items()}
+        self._length = {name: dp.length_m for name, dp in the_map.directed_paths.items()}
+        self._arriving = {c: tuple(d.name for d in the_map.arriving(c)) for c in the_map.crossroads}
+        self._positions = {name: c.position for name, c in the_map.crossroads.items()}
         self._names = tuple(sorted(self._dest))
         self._number = {name: i for i, name in enumerate(self._names)}
-        self._out = self._build(map_)
+        self._out = self._build(the_map)
         self._adjacency: dict[int, list[tuple[tuple[int, float], ...]]] = {}
         self._heuristics: dict[Cost, _Landmarks | None] = {}
         self._blocked: dict[AvoidSet, frozenset[str]] = {}
@@ -170,7 +170,7 @@ class PlanningGraph:
 
     # -- building ----------------------------------------------------------------------
 
-    def _build(self, map_: Map) -> list[tuple[_Leaving, _Turns]]:
+    def _build(self, the_map: Map) -> list[tuple[_Leaving, _Turns]]:
         # Map.exits is the same at arrivals of one exit shape; ask it once per shape.
         shapes: dict[ExitShape, _Turns] = {}
         leaving: dict[str, _Leaving] = {}
@@ -181,13 +181,13 @@ class PlanningGraph:
             if paths is None:
                 paths = leaving[crossroad] = tuple(
                     (self._number[dp.name], self._length[dp.name])
-                    for dp in map_.departing(crossroad)
+                    for dp in the_map.departing(crossroad)
                 )
-            key = map_.exit_shape(name)
+            key = the_map.exit_shape(name)
             turns = shapes.get(key)
             if turns is None:
                 turns = shapes[key] = tuple(
-                    (action, map_.p_turn(name, action, self._names[to]))
+                    (action, the_map.p_turn(name, action, self._names[to]))
                     for (to, _), turn in zip(paths, key.turns, strict=True)
                     for action in (Action.for_turn(turn),)
                 )
@@ -473,14 +473,14 @@ def _pick_landmarks(positions: dict[str, tuple[float, float]], count: int) -> li
 _GRAPHS: dict[int, tuple[weakref.ref[Map], PlanningGraph]] = {}
 
 
-def planning_graph(map_: Map) -> PlanningGraph:
-    """The planning graph of ``map_``, built on first use and kept while the map lives."""
-    key = id(map_)
+def planning_graph(the_map: Map) -> PlanningGraph:
+    """The planning graph of ``the_map``, built on first use and kept while the map lives."""
+    key = id(the_map)
     entry = _GRAPHS.get(key)
-    if entry is not None and entry[0]() is map_:
+    if entry is not None and entry[0]() is the_map:
         return entry[1]
-    graph = PlanningGraph(map_)
-    _GRAPHS[key] = (weakref.ref(map_, lambda _ref: _GRAPHS.pop(key, None)), graph)
+    graph = PlanningGraph(the_map)
+    _GRAPHS[key] = (weakref.ref(the_map, lambda _ref: _GRAPHS.pop(key, None)), graph)
     return graph
 
 
@@ -488,7 +488,7 @@ def planning_graph(map_: Map) -> PlanningGraph:
 
 
 def plan_route(
-    map_: Map,
+    the_map: Map,
     arrive_on: str,
     goal: Goal | str,
     *,
@@ -509,4 +509,4 @@ def plan_route(
     """
     if isinstance(goal, str):
         goal = Goal(goal, tuple(via), avoid, cost)
-    return planning_graph(map_).route(arrive_on, goal)
+    return planning_graph(the_map).route(arrive_on, goal)

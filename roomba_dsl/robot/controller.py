@@ -507,8 +507,8 @@ _BLIND_BECAUSE = {
 }
 
 
-def blind_crossroads(world: Map) -> tuple[BlindCrossroad, ...]:
-    """The crossroads of ``world`` that the line follower drives through or past.
+def blind_crossroads(the_map: Map) -> tuple[BlindCrossroad, ...]:
+    """The crossroads of ``the_map`` that the line follower drives through or past.
 
     A crossroad is seen where both side sensors cross a line: a 4-way crossing, or a
     T-junction met from its stem. A T-junction met along its bar has a line on one side
@@ -517,12 +517,12 @@ def blind_crossroads(world: Map) -> tuple[BlindCrossroad, ...]:
     robot (both front sensors off the tape).
     """
     out: list[BlindCrossroad] = []
-    for name in world.crossroads:
-        shape = world.crossroad_shape(name)
+    for name in the_map.crossroads:
+        shape = the_map.crossroad_shape(name)
         if shape.kind is CrossroadKind.T_JUNCTION:
             along_bar = [
-                world.reverse_of(dp.name)  # arrives through the branch this one leaves by
-                for dp in world.departing(name)
+                the_map.reverse_of(dp.name)  # arrives through the branch this one leaves by
+                for dp in the_map.departing(name)
                 if dp.departs.branch is not shape.stem
             ]
             out.append(

@@ -323,29 +323,29 @@ class VirtualRoomba:
 
 
 def build_device(
-    world: Map,
+    the_map: Map,
     start: str,
     scenario: Scenario = DEFAULT_SCENARIO,
     odometry: OdometryParams | None = None,
 ) -> VirtualRoomba:
-    """A powered-on virtual Roomba on ``world``'s tape, placed by a ``--start`` spec.
+    """A powered-on virtual Roomba on ``the_map``'s tape, placed by a ``--start`` spec.
 
     Args:
         odometry: the robot profile's wheels (default: the packaged Roomba 521's).
     Raises:
         UsageError: ``start`` names nothing on the map.
     """
-    floor = Floor.from_map(world, scenario.obstacles, scenario.floor, odometry)
-    return VirtualRoomba(floor, start_pose(world, start), scenario)
+    floor = Floor.from_map(the_map, scenario.obstacles, scenario.floor, odometry)
+    return VirtualRoomba(floor, start_pose(the_map, start), scenario)
 
 
-def default_start(world: Map) -> str:
+def default_start(the_map: Map) -> str:
     """The start used without ``--start``: the first path leaving the first crossroad."""
-    for name in sorted(world.crossroads):
-        departing = world.departing(name)
+    for name in sorted(the_map.crossroads):
+        departing = the_map.departing(name)
         if departing:
             return departing[0].name
-    raise UsageError(f"map {world.name!r} has no paths to start on")
+    raise UsageError(f"map {the_map.name!r} has no paths to start on")
 
 
 # -- in the same process, in lock step --------------------------------------------------

@@ -185,16 +185,16 @@ class Floor:
     @classmethod
     def from_map(
         cls,
-        world: Map,
+        the_map: Map,
         obstacles: Iterable[Obstacle] = (),
         params: FloorParams = FloorParams(),
         odometry: OdometryParams | None = None,
     ) -> Floor:
-        """Tape along every path of ``world`` (its ``x1`` reference geometry), and the
+        """Tape along every path of ``the_map`` (its ``x1`` reference geometry), and the
         crossroad marks of :func:`crossroad_marks` (``params.mark_length_m`` long)."""
-        lines = [world.directed_paths[f"{name}1"].geometry for name in sorted(world.paths)]
+        lines = [the_map.directed_paths[f"{name}1"].geometry for name in sorted(the_map.paths)]
         if params.mark_length_m > 0:
-            lines.extend(crossroad_marks(world, params.mark_length_m))
+            lines.extend(crossroad_marks(the_map, params.mark_length_m))
         return cls.from_lines(lines, obstacles, params, odometry)
 
     def _index(self) -> dict[tuple[int, int], tuple[int, ...]]:
@@ -342,7 +342,7 @@ class Floor:
         )
 
 
-def crossroad_marks(world: Map, length_m: float) -> list[tuple[Point, Point]]:
+def crossroad_marks(the_map: Map, length_m: float) -> list[tuple[Point, Point]]:
     """Short stubs of tape that make every crossroad a crossing for the line follower.
 
     The paper's controller sees a crossroad where both side sensors cross a line, which
@@ -353,8 +353,8 @@ def crossroad_marks(world: Map, length_m: float) -> list[tuple[Point, Point]]:
     This is how a real floor is taped for it (docs/robot.md).
     """
     marks: list[tuple[Point, Point]] = []
-    for name, crossroad in world.crossroads.items():
-        have = world.crossroad_shape(name).branches
+    for name, crossroad in the_map.crossroads.items():
+        have = the_map.crossroad_shape(name).branches
         beside = {b for branch in have for b in branch.beside}
         for branch in (b for b in Branch if b in beside and b not in have):
             ux, uy = branch.unit
@@ -395,7 +395,7 @@ DEFAULT_ON_PATH_M = 0.3
 """How far along a directed path ``--start d1`` puts the robot: past the crossroad's tape."""
 
 
-def start_pose(world: Map, start: str) -> FloorPose:
+def start_pose(the_map: Map, start: str) -> FloorPose:
     """The pose a start spec names.
 
     ``d1`` or ``d1@0.5``: on directed path ``d1``, that many metres along it (default
@@ -407,10 +407,10 @@ def start_pose(world: Map, start: str) -> FloorPose:
     """
     if ":" in start:
         name, _, branch_name = start.partition(":")
-        if name not in world.crossroads:
+        if name not in the_map.crossroads:
             raise UsageError(
-                f"--start {start}: no crossroad {name!r} in map {world.name!r}",
-                hint="crossroads: " + ", ".join(sorted(world.crossroads)),
+                f"--start {start}: no crossroad {name!r} in map {the_map.name!r}",
+                hint="crossroads: " + ", ".join(sorted(the_map.crossroads)),
             )
         try:
             branch = Branch[branch_name.upper()]
@@ -418,23 +418,23 @@ def start_pose(world: Map, start: str) -> FloorPose:
             raise UsageError(
                 f"--start {start}: {branch_name!r} is not a branch", hint="branches are E, N, W, S"
             ) from None
-        departing = world.departing_by_branch(name, branch)
+        departing = the_map.departing_by_branch(name, branch)
         if departing is None:
-            have = ", ".join(f"{name}:{b.name}" for b in world.branches(name))
+            have = ", ".join(f"{name}:{b.name}" for b in the_map.branches(name))
             raise UsageError(
                 f"--start {start}: no path leaves {name} through {branch.name}", hint=f"try {have}"
             )
         (x0, y0), (x1, y1) = departing.geometry[0], departing.geometry[1]
         return FloorPose(x0, y0, math.atan2(y1 - y0, x1 - x0))
     name, _, along = start.partition("@")
-    if name not in world.directed_paths:
+    if name not in the_map.directed_paths:
         raise UsageError(
-            f"--start {start}: no directed path {name!r} in map {world.name!r}",
+            f"--start {start}: no directed path {name!r} in map {the_map.name!r}",
             hint="use a directed path like "
-            + ", ".join(sorted(world.directed_paths)[:4])
+            + ", ".join(sorted(the_map.directed_paths)[:4])
             + " or CROSSROAD:BRANCH like A:E",
         )
-    path = world.directed_paths[name]
+    path = the_map.directed_paths[name]
     if along:
         try:
             distance = float(along)

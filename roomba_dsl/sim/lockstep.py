@@ -22,7 +22,7 @@ from roomba_dsl.sim.truth import FloorTruth
 
 
 def lockstep_robot(
-    world: Map,
+    the_map: Map,
     start: str,
     profile: RobotProfile,
     scenario: Scenario = DEFAULT_SCENARIO,
@@ -40,10 +40,10 @@ def lockstep_robot(
     Raises:
         UsageError: ``start`` names nothing on the map.
     """
-    device = build_device(world, start, scenario, profile.odometry)
+    device = build_device(the_map, start, scenario, profile.odometry)
     the_port = port(device)
     link = Link(
         "virtual", mode=mode, opener=lambda url, timeout: the_port, clock=lambda: device.time_s
     )
-    robot_options.setdefault("truth", FloorTruth(world, lambda: device.state.pose))
+    robot_options.setdefault("truth", FloorTruth(the_map, lambda: device.state.pose))
     return OIRobot(link, profile, **robot_options), device

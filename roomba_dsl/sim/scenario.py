@@ -107,8 +107,8 @@ DEFAULT_SCENARIO = Scenario()
 """No obstacles, no faults, seed 0."""
 
 
-def load_scenario(file: str, world: Map) -> Scenario:
-    """Read and check the scenario in ``file``; obstacles ``on`` a path are placed on ``world``.
+def load_scenario(file: str, the_map: Map) -> Scenario:
+    """Read and check the scenario in ``file``; obstacles ``on`` a path are placed on ``the_map``.
 
     Raises:
         UsageError: the file cannot be read.
@@ -121,21 +121,21 @@ def load_scenario(file: str, world: Map) -> Scenario:
         raise UsageError(f"{file}: no such scenario file") from exc
     except OSError as exc:
         raise UsageError(f"{file}: cannot read: {exc.strerror or exc}") from exc
-    return scenario_from_bytes(file, data, world)
+    return scenario_from_bytes(file, data, the_map)
 
 
-def scenario_for_run(file: str | None, world: Map, seed: int | None = None) -> Scenario:
+def scenario_for_run(file: str | None, the_map: Map, seed: int | None = None) -> Scenario:
     """The scenario of a virtual run: ``file``'s (the default without one), its seed
     replaced by ``seed`` if given (``--seed`` wins over the file's).
 
     Raises:
         UsageError, ScenarioError: as :func:`load_scenario`.
     """
-    scenario = load_scenario(file, world) if file else DEFAULT_SCENARIO
+    scenario = load_scenario(file, the_map) if file else DEFAULT_SCENARIO
     return scenario if seed is None else replace(scenario, seed=seed)
 
 
-def scenario_from_bytes(file: str, data: bytes, world: Map) -> Scenario:
+def scenario_from_bytes(file: str, data: bytes, the_map: Map) -> Scenario:
     """Like :func:`load_scenario` for bytes already read."""
     if not any(line.strip() and not line.lstrip().startswith(b"#") for line in data.splitlines()):
         return Scenario()  # an empty scenario: all defaults
@@ -143,7 +143,7 @@ def scenario_from_bytes(file: str, data: bytes, world: Map) -> Scenario:
     if located is None:
         raise ScenarioError(diagnostics)
     problems = schema_problems(located, SCENARIO_SCHEMA)
-    reader = _Reader(located, world, {path for path, _ in problems})
+    reader = _Reader(located, the_map, {path for path, _ in problems})
     scenario = reader.scenario()
     found = [diagnostic for _, diagnostic in problems] + reader.diagnostics
     if found:
@@ -155,9 +155,9 @@ class _Reader:
     """Builds a Scenario from schema-checked values, with the checks that need the map
     or two values at once. It reads only the parts the schema found no problem in."""
 
-    def __init__(self, located: Located, world: Map, refused: set[KeyPath]) -> None:
+    def __init__(self, located: Located, the_map: Map, refused: set[KeyPath]) -> None:
         self.located = located
-        self.world = world
+        self.the_map = the_map
         self.refused = refused
         self.diagnostics: list[Diagnostic] = []
 
@@ -240,15 +240,15 @@ class _Reader:
         if "on" not in table:
             return Obstacle(float(table["x_m"]), float(table["y_m"]), radius, from_s, until_s)
         name = table["on"]
-        if name not in self.world.directed_paths:
+        if name not in self.the_map.directed_paths:
             self.error(
                 "S004",
-                f"no directed path {name!r} in map {self.world.name!r}",
+                f"no directed path {name!r} in map {self.the_map.name!r}",
                 (*path, "on"),
-                did_you_mean(name, self.world.directed_paths),
+                did_you_mean(name, self.the_map.directed_paths),
             )
             return None
-        line = self.world.directed_paths[name]
+        line = self.the_map.directed_paths[name]
         at_m = float(table.get("at_m", line.length_m / 2))
         if at_m > line.length_m:
             self.error(

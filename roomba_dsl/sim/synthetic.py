@@ -32,7 +32,7 @@ class Trip:
     truth: tuple[str, ...]
 
 
-def actions_for_route(map_: Map, route: Sequence[str]) -> tuple[Action | None, ...]:
+def actions_for_route(the_map: Map, route: Sequence[str]) -> tuple[Action | None, ...]:
     """The commanded action before each path of ``route`` (None before the first).
 
     Raises:
@@ -40,22 +40,22 @@ def actions_for_route(map_: Map, route: Sequence[str]) -> tuple[Action | None, .
     """
     out: list[Action | None] = [None]
     for arrive, depart in itertools.pairwise(route):
-        turn = map_.turn(arrive, depart)
+        turn = the_map.turn(arrive, depart)
         if turn is None:
             raise ValueError(f"{depart} does not leave the crossroad {arrive} arrives at")
         out.append(Action.for_turn(turn))
     return tuple(out)
 
 
-def start_pose(map_: Map, first: str) -> Pose:
+def start_pose(the_map: Map, first: str) -> Pose:
     """The true pose at the start of ``first``: its departure crossroad, facing its branch."""
-    dp = map_.directed_paths[first]
+    dp = the_map.directed_paths[first]
     x, y = dp.geometry[0]
     return Pose(x, y, dp.departs.branch.heading_rad)
 
 
 def drive_route(
-    map_: Map,
+    the_map: Map,
     route: Sequence[str],
     actions: Sequence[Action | None],
     rng: np.random.Generator,
@@ -74,18 +74,18 @@ def drive_route(
     if len(actions) != len(route):
         raise ValueError("one action per segment")
     if track is None:
-        track = Track(start_pose(map_, route[0]))
+        track = Track(start_pose(the_map, route[0]))
     segments: list[LogSegment] = []
     for name, action in zip(route, actions, strict=True):
         samples, track = drive_segment(
-            map_.directed_paths[name].geometry, track, rng, profile, model
+            the_map.directed_paths[name].geometry, track, rng, profile, model
         )
         segments.append(LogSegment(action, samples))
     return Trip(tuple(segments), tuple(route)), track
 
 
 def random_walk(
-    map_: Map, first: str, steps: int, rng: np.random.Generator
+    the_map: Map, first: str, steps: int, rng: np.random.Generator
 ) -> tuple[tuple[str, ...], tuple[Action | None, ...]]:
     """A route of ``steps`` paths from ``first``: uniform random actions, real turns drawn
     from :meth:`Map.exits` (so the robot does not always do what it was told).
@@ -98,7 +98,7 @@ def random_walk(
     choices = tuple(Action)
     for _ in range(steps - 1):
         action = choices[int(rng.integers(len(choices)))]
-        exits = map_.exits(route[-1], action)
+        exits = the_map.exits(route[-1], action)
         weights = np.array([ex.p for ex in exits])
         pick = int(rng.choice(len(exits), p=weights / weights.sum()))
         route.append(exits[pick].depart_on.name)
@@ -106,10 +106,10 @@ def random_walk(
     return tuple(route), tuple(actions)
 
 
-def kidnap_track(track: Track, map_: Map, put_down_on: str, rng: np.random.Generator) -> Track:
+def kidnap_track(track: Track, the_map: Map, put_down_on: str, rng: np.random.Generator) -> Track:
     """The robot is lifted and put at the start of ``put_down_on``; its odometry goes on
     from where it was (it does not know), with a random heading jump."""
-    dp = map_.directed_paths[put_down_on]
+    dp = the_map.directed_paths[put_down_on]
     jump = float(rng.uniform(-math.pi, math.pi))
     pose = Pose(track.pose.x_m, track.pose.y_m, track.pose.phi_rad + jump)
     return Track(

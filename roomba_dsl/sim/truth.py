@@ -22,21 +22,21 @@ NEAR_CROSSROAD_M = 0.3
 """A robot farther than this from every crossroad is not at one (the truth is None)."""
 
 
-def arrived_on(world: Map, pose: FloorPose) -> str | None:
+def arrived_on(the_map: Map, pose: FloorPose) -> str | None:
     """The directed path a robot standing at ``pose`` over a crossroad came in on.
 
     None when it is not near a crossroad, or no path arrives through the branch
     behind it.
     """
     best = min(
-        world.crossroads.values(),
+        the_map.crossroads.values(),
         key=lambda c: math.hypot(c.x_m - pose.x_m, c.y_m - pose.y_m),
         default=None,
     )
     if best is None or math.hypot(best.x_m - pose.x_m, best.y_m - pose.y_m) > NEAR_CROSSROAD_M:
         return None
     behind = Branch.nearest(pose.heading_rad + math.pi)
-    arrived = world.arriving_by_branch(best.name, behind)
+    arrived = the_map.arriving_by_branch(best.name, behind)
     return None if arrived is None else arrived.name
 
 
@@ -44,12 +44,12 @@ class FloorTruth:
     """The truth callable an :class:`~roomba_dsl.robot.oirobot.OIRobot` takes.
 
     Args:
-        world: the map the virtual floor was made from.
+        the_map: the map the virtual floor was made from.
         pose: returns the robot's true pose now.
     """
 
-    def __init__(self, world: Map, pose: Callable[[], FloorPose]) -> None:
-        self._world = world
+    def __init__(self, the_map: Map, pose: Callable[[], FloorPose]) -> None:
+        self._world = the_map
         self._pose = pose
         self._last: str | None = None
 
