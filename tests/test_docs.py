@@ -82,11 +82,16 @@ _REPO_PATH = re.compile(
 )
 
 
-USER_FILES = [*DOCS, *sorted((ROOT / "maps").glob("*.yaml")), *sorted(ROOT.glob("examples/**/*.*"))]
-"""What a user has: the docs, the maps and the examples."""
+USER_FILES = [
+    *DOCS,
+    *sorted((ROOT / "maps").glob("*.yaml")),
+    *sorted(ROOT.glob("examples/**/*.*")),
+    *sorted(p for p in (ROOT / "roomba_dsl").rglob("*.*") if p.suffix != ".pyc"),
+]
+"""What a user has: the docs, the maps, the examples and the package's source and data."""
 
 
-@pytest.mark.parametrize("doc", USER_FILES, ids=lambda d: d.name)
+@pytest.mark.parametrize("doc", USER_FILES, ids=lambda d: str(d.relative_to(ROOT)))
 def test_docs_do_not_point_at_the_developers_shared_folder(doc: Path) -> None:
     hits = [
         f"{doc.name}:{n}: {line.strip()}"

@@ -1,7 +1,7 @@
 """The virtual Roomba as a separate process on a real pty, driven by raw bytes.
 
 The client here is deliberately independent of roomba_dsl: it writes opcodes as
-numbers and parses frames with its own few lines, from shared/OI.md, so the device is
+numbers and parses frames with its own few lines, from the OI spec, so the device is
 checked against the spec and not against our own codec. Every wait is a bounded
 ``select`` on the port (no sleeps); the device runs in fast mode (50x real time).
 """
@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parent.parent
 MAP = str(ROOT / "maps" / "paper.yaml")
 WAIT_S = 5.0  # an upper bound for any single exchange; normally milliseconds
 
-# Packet sizes and signedness straight from shared/OI.md (not from roomba_dsl).
+# Packet sizes and signedness straight from the OI spec (docs/oi.md), not from roomba_dsl.
 SIGNED_2 = {19, 20, 23, 39, 40, 41, 42, 54, 55, 56, 57}
 TWO_BYTES = SIGNED_2 | {22, 25, 26, 27, 28, 29, 30, 31, 33, 43, 44, 46, 47, 48, 49, 50, 51}
 GROUP_SIZES = {0: 26, 1: 10, 2: 6, 3: 10, 4: 14, 5: 12, 6: 52, 100: 80, 101: 28, 106: 12, 107: 9}

@@ -1,5 +1,5 @@
-# Robot profile: the iRobot Roomba 521 of the source paper (shared/paper/PAPER.md) and
-# the iRobot Open Interface figures (shared/OI.md). Every constant odometry, the
+# Robot profile: the iRobot Roomba 521 of the source paper (docs/paper.md) and
+# the iRobot Open Interface figures (docs/oi.md). Every constant odometry, the
 # simulator, the localizer and the line-following controller read comes from a
 # profile like this one; a user profile overrides any subset of these keys.
 version: 1

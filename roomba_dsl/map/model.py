@@ -319,7 +319,7 @@ def reliability_key(table: ReliabilityTable) -> ReliabilityKey:
     return tuple(tuple(table[action][turn] for turn in Turn) for action in Action)
 
 
-# The paper's Table 1 (shared/paper/tables.yaml); the default for maps that omit one.
+# The paper's Table 1 (docs/paper.md); the default for maps that omit one.
 PAPER_RELIABILITY: ReliabilityTable = freeze_table(
     {
         Action.FORWARD: {Turn.BACK: 0.05, Turn.LEFT: 0.10, Turn.STRAIGHT: 0.75, Turn.RIGHT: 0.10},

@@ -2,8 +2,8 @@
 
 Stage: the byte level under the link and the virtual Roomba. Input: command values or
 received bytes; output: bytes to send or decoded values. No port, no clock, no I/O.
-Facts from shared/OI.md (the iRobot Roomba 500 OI spec "R500" and the Create 2 OI spec
-"C2"); where they differ, the choice is noted.
+The facts are iRobot's Roomba 500 OI specification ("R500") and the Create 2 OI
+specification ("C2"), summed up in docs/oi.md; where they differ, the choice is noted.
 
 - :class:`Opcode` / :class:`OIMode` / :class:`BumpsWheelDrops` / :class:`LightBumper`:
   the closed sets of the protocol.

@@ -11,7 +11,7 @@ The model (units in names; robot frame x forward, y left):
   sensor sees a spot of radius ``sensor_spot_m``; its cliff signal blends
   ``floor_signal`` and ``tape_signal`` by how much of the spot is on tape, plus
   Gaussian noise, clipped to 0..4095. Its binary cliff bit is set below
-  ``cliff_threshold``: a dark line reads like a cliff (shared/OI.md).
+  ``cliff_threshold``: a dark line reads like a cliff (docs/oi.md).
 - **Wheels**: commanded speeds are whole mm/s within +-500 (the OI's resolution);
   the encoders count the wheel's rotation in the commanded direction (not
   quadrature) at the robot profile's distance per count (0.444565 mm on a Roomba

@@ -4,7 +4,7 @@ One model for every simulation in the project (the localization benchmarks and t
 topological simulator). The robot follows the taped line, so its *true* motion is the
 directed path's reference geometry: straight runs, and spot rotations at the polyline's
 corners and at the crossroad where the segment starts. The *odometry* sees that motion
-through the wheel encoders, with (shared/LOCALIZATION.md, "Odometry noise"):
+through the wheel encoders, with (docs/localization.md, "The odometry noise model"):
 
 - systematic errors (Borenstein and Feng's UMBmark): the wheel-diameter ratio
   ``E_d = D_right / D_left`` and the wheel-base error ``E_b = L_true / L_nominal``;
