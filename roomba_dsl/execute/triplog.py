@@ -119,8 +119,10 @@ class TripLogWriter:
         self.abort()
 
     def _write(self, line: str) -> None:
-        if self._out is None:
-            raise RuntimeError("trip log already closed")
+        # Not an error a user can cause: records are written while a run drives, and the
+        # commands close or abort the log only after it returned (cli/execute_cmd.py,
+        # cli/robot_run.py). A write after that is a bug here, so an assertion.
+        assert self._out is not None, "trip log written after close() or abort()"
         self._out.write(line + "\n")
 
 
