@@ -21,8 +21,6 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-import pytest
-
 from roomba_dsl.cli import main
 from tests.conftest import MAPS, ROOT
 
@@ -31,8 +29,8 @@ TOUR = str(ROOT / "examples" / "missions" / "paper-tour.mission")
 BOUND = ["--max-segment-s", "90", "--speed", "50"]
 """No drive on the paper map takes more than a minute of robot time. 50x real time is
 the default a user gets: the virtual Roomba waits for the controller's answer to each
-frame while it drives (``vr.ANSWER_WAIT_S``), so a busy test machine slows the run
-instead of letting the robot overshoot a tape corner."""
+frame while it drives (``roomba_dsl.sim.serve.ANSWER_WAIT_S``), so a busy test machine
+slows the run instead of letting the robot overshoot a tape corner."""
 
 
 @contextlib.contextmanager
@@ -105,20 +103,8 @@ def write_scenario(folder: Path, text: str, name: str = "scenario.yaml") -> str:
 
 @dataclass(frozen=True)
 class Tour:
-    """The paper's tour, run once per session on the virtual Roomba."""
+    """The paper's tour, run once per session on the virtual Roomba (the ``paper_tour``
+    fixture in conftest.py)."""
 
     run: CliRun
     log: Path
-
-
-_TOUR: dict[str, Tour] = {}
-
-
-@pytest.fixture(scope="session")
-def paper_tour(tmp_path_factory: pytest.TempPathFactory) -> Tour:
-    # Imported by more than one test module: the cache keeps it to one run a session.
-    if "tour" not in _TOUR:
-        log = tmp_path_factory.mktemp("tour") / "tour.jsonl"
-        run = cli(["run", TOUR, "--sim", "--log", str(log), "--json", *BOUND])
-        _TOUR["tour"] = Tour(run, log)
-    return _TOUR["tour"]

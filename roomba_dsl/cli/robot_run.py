@@ -42,9 +42,9 @@ from roomba_dsl.mission.load import CompiledMission, compile_mission_file
 from roomba_dsl.robot.controller import BlindCrossroad, EventKind, blind_crossroads
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.robot.oirobot import OIRobot, RobotEvent
-from roomba_dsl.sim.pace import FAST_SPEED
+from roomba_dsl.sim.device import default_start
+from roomba_dsl.sim.pace import FAST_TIME_SCALE
 from roomba_dsl.sim.scenario import scenario_for_run
-from roomba_dsl.sim.virtual_roomba import default_start
 
 MAX_BLIND_SHOWN = 10
 """Crossroads named in the warning about those the line follower cannot see."""
@@ -84,8 +84,8 @@ def _robot_at(
         return str(args.port)
     assert the_map is not None
     scenario = scenario_for_run(args.scenario, the_map, args.seed)
-    speed = FAST_SPEED if args.speed is None else args.speed
-    return VirtualFloor(the_map, start or default_start(the_map), scenario, speed)
+    time_scale = FAST_TIME_SCALE if args.speed is None else args.speed
+    return VirtualFloor(the_map, start or default_start(the_map), scenario, time_scale)
 
 
 def _connect(
@@ -196,12 +196,12 @@ def _warn_blind(blind: Sequence[BlindCrossroad], map_name: str) -> None:
     )
 
 
-def _list_tape_marks(world: Map, marks: MarkParams) -> None:
+def _list_tape_marks(the_map: Map, marks: MarkParams) -> None:
     """Say which tape marks the floor must carry, and how they are laid (stderr); the
     virtual floor of --sim lays them itself."""
     by_crossroad: dict[tuple[str, int], list[str]] = {}
-    for name, count in sorted(world.arrival_marks.items()):
-        key = (world.directed_paths[name].destination, count)
+    for name, count in sorted(the_map.arrival_marks.items()):
+        key = (the_map.directed_paths[name].destination, count)
         by_crossroad.setdefault(key, []).append(name)
     if not by_crossroad:
         return

@@ -1,4 +1,4 @@
-"""Trip logs: JSON Lines of segments ▶ :class:`Segment` values, and back.
+"""Trip logs: JSON Lines of segments ▶ :class:`LogSegment` values, and back.
 
 One record per crossroad reached::
 
@@ -40,7 +40,7 @@ _ACTIONS = {action.word: action for action in Action}
 
 
 @dataclass(frozen=True, eq=False)
-class Segment:
+class LogSegment:
     """One segment record of a trip log.
 
     Attributes:
@@ -71,7 +71,7 @@ class TripLog:
             the run that wrote it was given it (None: no such record).
     """
 
-    segments: tuple[Segment, ...]
+    segments: tuple[LogSegment, ...]
     events: int = 0
     ended: bool = False
     map_file: str | None = None
@@ -86,7 +86,7 @@ def _reject_constant(name: str) -> float:
     raise ValueError(f"{name} is not a number JSON allows")
 
 
-def parse_trip_log(file: str, text: str) -> tuple[Segment, ...]:
+def parse_trip_log(file: str, text: str) -> tuple[LogSegment, ...]:
     """The segments of a trip log's text, in order (see :func:`parse_trip`)."""
     return parse_trip(file, text).segments
 
@@ -101,7 +101,7 @@ def parse_trip(file: str, text: str) -> TripLog:
             time going backwards, a null action after the first segment, or no
             segment at all; the message names ``file:line``.
     """
-    segments: list[Segment] = []
+    segments: list[LogSegment] = []
     events = 0
     ended = False
     map_file: str | None = None
@@ -145,7 +145,7 @@ def _record(file: str, number: int, line: str) -> dict[str, Any]:
     return record
 
 
-def _segment(file: str, number: int, record: dict[str, Any]) -> Segment:
+def _segment(file: str, number: int, record: dict[str, Any]) -> LogSegment:
     where = f"{file}:{number}"
     raw_action = record.get("action")
     action: Action | None = None
@@ -188,10 +188,10 @@ def _segment(file: str, number: int, record: dict[str, Any]) -> Segment:
             "(0 to 99) or null"
         )
     extra = {k: v for k, v in record.items() if k not in ("action", "samples", "stripes")}
-    return Segment(action, samples, MappingProxyType(extra), number, stripes)
+    return LogSegment(action, samples, MappingProxyType(extra), number, stripes)
 
 
-def read_trip_log(file: str) -> tuple[Segment, ...]:
+def read_trip_log(file: str) -> tuple[LogSegment, ...]:
     """The segments of a trip log file (see :func:`read_trip`)."""
     return read_trip(file).segments
 
@@ -214,7 +214,7 @@ def read_trip(file: str) -> TripLog:
     return parse_trip(file, text)
 
 
-def format_record(segment: Segment) -> str:
+def format_record(segment: LogSegment) -> str:
     """One JSON line for ``segment`` (extra keys first, then action and samples)."""
     record: dict[str, Any] = dict(segment.extra)
     record["action"] = segment.action.word if segment.action else None
@@ -227,11 +227,11 @@ def format_record(segment: Segment) -> str:
     return json.dumps(record, separators=(",", ":"), allow_nan=False)
 
 
-def format_trip_log(segments: Iterable[Segment]) -> str:
+def format_trip_log(segments: Iterable[LogSegment]) -> str:
     return "".join(format_record(s) + "\n" for s in segments)
 
 
-def write_trip_log(file: str, segments: Iterable[Segment]) -> None:
+def write_trip_log(file: str, segments: Iterable[LogSegment]) -> None:
     """Write a trip log atomically. Raises OSError for the caller to map."""
     write_text_atomic(file, format_trip_log(segments))
 

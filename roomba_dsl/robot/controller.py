@@ -129,7 +129,7 @@ STOPPING_EVENTS = frozenset(
 
 
 @dataclass(frozen=True, slots=True)
-class Event:
+class ControllerEvent:
     """One event, with a note for a person where there is something to say."""
 
     kind: EventKind
@@ -260,7 +260,7 @@ class StepResult:
     state: ControllerState
     left_mm_s: float
     right_mm_s: float
-    events: tuple[Event, ...] = ()
+    events: tuple[ControllerEvent, ...] = ()
 
 
 _MOVING = frozenset({Mode.FOLLOW, Mode.APPROACH, Mode.TURN, Mode.SEARCH})
@@ -363,15 +363,15 @@ def step(state: ControllerState, frame: Frame, config: ControllerConfig) -> Step
             replace(s, obstacle=True, clear_frames=0),
             0.0,
             0.0,
-            (Event(EventKind.OBSTACLE, f"obstacle ahead ({what}): waiting"),),
+            (ControllerEvent(EventKind.OBSTACLE, f"obstacle ahead ({what}): waiting"),),
         )
-    events: tuple[Event, ...] = ()
+    events: tuple[ControllerEvent, ...] = ()
     if s.obstacle:
         if s.clear_frames + 1 < config.clear_frames:
             return StepResult(replace(s, clear_frames=s.clear_frames + 1), 0.0, 0.0)
         # The line was out of sight while standing: do not count that as lost.
         s = replace(s, obstacle=False, clear_frames=0, line_seen_m=s.travel_m)
-        events = (Event(EventKind.OBSTACLE_GONE, "the obstacle is gone: going on"),)
+        events = (ControllerEvent(EventKind.OBSTACLE_GONE, "the obstacle is gone: going on"),)
 
     line = (
         signals[0] < config.line_threshold,
@@ -424,7 +424,7 @@ def _step_follow(s: ControllerState, line: _Line, config: ControllerConfig) -> S
         direction = s.line_side or 1
         search = replace(search, turn_dir=direction)
         turn = config.turn_speed_mm_s * direction
-        return StepResult(search, -turn, turn, (Event(EventKind.SEARCH, note),))
+        return StepResult(search, -turn, turn, (ControllerEvent(EventKind.SEARCH, note),))
     dv = config.dv_mm_s
     if front_left and not front_right:  # the line is to the left: slow the left wheel
         return StepResult(s, speed - dv, speed + dv)
@@ -451,12 +451,14 @@ def _step_approach(s: ControllerState, line: _Line, config: ControllerConfig) ->
             stripes_read=read,
             stripe_count=0,
         )
-        return StepResult(stopped, 0.0, 0.0, (Event(EventKind.CROSSROAD),))
+        return StepResult(stopped, 0.0, 0.0, (ControllerEvent(EventKind.CROSSROAD),))
     direction = 1 if seen_left else -1
     turn = _turn(replace(s, seen_left=False, seen_right=False), direction, config.corner_gate_rad)
     side = "left" if direction > 0 else "right"
     speed = config.turn_speed_mm_s * direction
-    return StepResult(turn, -speed, speed, (Event(EventKind.CORNER, f"a corner to the {side}"),))
+    return StepResult(
+        turn, -speed, speed, (ControllerEvent(EventKind.CORNER, f"a corner to the {side}"),)
+    )
 
 
 def _step_turn(s: ControllerState, line: _Line, config: ControllerConfig) -> StepResult:
@@ -469,7 +471,7 @@ def _step_turn(s: ControllerState, line: _Line, config: ControllerConfig) -> Ste
         elif s.leading_seen and not (line[1] or line[2]):
             done = _follow(s, config)
             speed = config.speed_mm_s
-            return StepResult(done, speed, speed, (Event(EventKind.TURN_DONE),))
+            return StepResult(done, speed, speed, (ControllerEvent(EventKind.TURN_DONE),))
     if turned >= config.turn_limit_rad:
         return _halt(
             s,
@@ -483,7 +485,7 @@ def _step_turn(s: ControllerState, line: _Line, config: ControllerConfig) -> Ste
 def _step_search(s: ControllerState, line: _Line, config: ControllerConfig) -> StepResult:
     if line[1] or line[2]:
         found = replace(s, mode=Mode.FOLLOW, line_seen_m=s.travel_m)
-        return StepResult(found, 0.0, 0.0, (Event(EventKind.LINE_FOUND),))
+        return StepResult(found, 0.0, 0.0, (ControllerEvent(EventKind.LINE_FOUND),))
     swept = (s.rotation_rad - s.mark_rad) * s.turn_dir
     direction = s.turn_dir
     if s.search_phase == 0 and swept >= config.search_rad:
@@ -548,7 +550,7 @@ def _turn(s: ControllerState, direction: int, gate_rad: float) -> ControllerStat
 
 def _halt(s: ControllerState, kind: EventKind, detail: str) -> StepResult:
     return StepResult(
-        replace(s, mode=Mode.STOPPED, obstacle=False), 0.0, 0.0, (Event(kind, detail),)
+        replace(s, mode=Mode.STOPPED, obstacle=False), 0.0, 0.0, (ControllerEvent(kind, detail),)
     )
 
 
@@ -570,8 +572,8 @@ _BLIND_BECAUSE = {
 }
 
 
-def blind_crossroads(world: Map) -> tuple[BlindCrossroad, ...]:
-    """The crossroads of ``world`` that the line follower drives through or past.
+def blind_crossroads(the_map: Map) -> tuple[BlindCrossroad, ...]:
+    """The crossroads of ``the_map`` that the line follower drives through or past.
 
     A crossroad is seen where both side sensors cross a line: a 4-way crossing, or a
     T-junction met from its stem. A T-junction met along its bar has a line on one side
@@ -580,12 +582,12 @@ def blind_crossroads(world: Map) -> tuple[BlindCrossroad, ...]:
     robot (both front sensors off the tape).
     """
     out: list[BlindCrossroad] = []
-    for name in world.crossroads:
-        shape = world.crossroad_shape(name)
+    for name in the_map.crossroads:
+        shape = the_map.crossroad_shape(name)
         if shape.kind is CrossroadKind.T_JUNCTION:
             along_bar = [
-                world.reverse_of(dp.name)  # arrives through the branch this one leaves by
-                for dp in world.departing(name)
+                the_map.reverse_of(dp.name)  # arrives through the branch this one leaves by
+                for dp in the_map.departing(name)
                 if dp.departs.branch is not shape.stem
             ]
             out.append(

@@ -11,7 +11,7 @@ The model (units in names; robot frame x forward, y left):
   sensor sees a spot of radius ``sensor_spot_m``; its cliff signal blends
   ``floor_signal`` and ``tape_signal`` by how much of the spot is on tape, plus
   Gaussian noise, clipped to 0..4095. Its binary cliff bit is set below
-  ``cliff_threshold``: a dark line reads like a cliff (shared/OI.md).
+  ``cliff_threshold``: a dark line reads like a cliff (docs/oi.md).
 - **Wheels**: commanded speeds are whole mm/s within +-500 (the OI's resolution);
   the encoders count the wheel's rotation in the commanded direction (not
   quadrature) at the robot profile's distance per count (0.444565 mm on a Roomba
@@ -96,7 +96,7 @@ class Obstacle:
 
 
 @dataclass(frozen=True, slots=True)
-class Pose:
+class FloorPose:
     """Where the robot's centre is and where it faces (radians, counter-clockwise from +x)."""
 
     x_m: float
@@ -122,7 +122,7 @@ class FloorState:
     ``ground_mm`` is how far the centre really moved in the last step (for stasis).
     """
 
-    pose: Pose
+    pose: FloorPose
     time_s: float = 0.0
     left_counts: float = 0.0
     right_counts: float = 0.0
@@ -195,20 +195,20 @@ class Floor:
     @classmethod
     def from_map(
         cls,
-        world: Map,
+        the_map: Map,
         obstacles: Iterable[Obstacle] = (),
         params: FloorParams = FloorParams(),
         odometry: OdometryParams | None = None,
         layout: StripeLayout = DEFAULT_STRIPES,
     ) -> Floor:
-        """Tape along every path of ``world`` (its ``x1`` reference geometry), the
+        """Tape along every path of ``the_map`` (its ``x1`` reference geometry), the
         crossroad marks of :func:`crossroad_marks` (``params.mark_length_m`` long), and
         the map's tape marks laid as ``layout`` says (:func:`mark_stripes`)."""
-        lines = [world.directed_paths[f"{name}1"].geometry for name in sorted(world.paths)]
+        lines = [the_map.directed_paths[f"{name}1"].geometry for name in sorted(the_map.paths)]
         if params.mark_length_m > 0:
-            lines.extend(crossroad_marks(world, params.mark_length_m))
+            lines.extend(crossroad_marks(the_map, params.mark_length_m))
         floor = cls.from_lines(lines, obstacles, params, odometry)
-        stripes = tuple((a[0], a[1], b[0], b[1]) for a, b in mark_stripes(world, layout))
+        stripes = tuple((a[0], a[1], b[0], b[1]) for a, b in mark_stripes(the_map, layout))
         if not stripes:
             return floor
         half = layout.stripe_m / 2
@@ -272,7 +272,7 @@ class Floor:
         moved = math.hypot(x - pose.x_m, y - pose.y_m) * 1000.0
         along = (x - pose.x_m) * math.cos(mid) + (y - pose.y_m) * math.sin(mid)
         return FloorState(
-            pose=Pose(x, y, heading),
+            pose=FloorPose(x, y, heading),
             time_s=state.time_s + dt_s,
             left_counts=counts_l,
             right_counts=counts_r,
@@ -370,7 +370,7 @@ class Floor:
         )
 
 
-def crossroad_marks(world: Map, length_m: float) -> list[tuple[Point, Point]]:
+def crossroad_marks(the_map: Map, length_m: float) -> list[tuple[Point, Point]]:
     """Short stubs of tape that make every crossroad a crossing for the line follower.
 
     The paper's controller sees a crossroad where both side sensors cross a line, which
@@ -381,8 +381,8 @@ def crossroad_marks(world: Map, length_m: float) -> list[tuple[Point, Point]]:
     This is how a real floor is taped for it (docs/robot.md).
     """
     marks: list[tuple[Point, Point]] = []
-    for name, crossroad in world.crossroads.items():
-        have = world.crossroad_shape(name).branches
+    for name, crossroad in the_map.crossroads.items():
+        have = the_map.crossroad_shape(name).branches
         beside = {b for branch in have for b in branch.beside}
         for branch in (b for b in Branch if b in beside and b not in have):
             ux, uy = branch.unit
@@ -391,8 +391,8 @@ def crossroad_marks(world: Map, length_m: float) -> list[tuple[Point, Point]]:
     return marks
 
 
-def mark_stripes(world: Map, layout: StripeLayout) -> list[tuple[Point, Point]]:
-    """The centre line of each stripe of ``world``'s tape marks, across the line.
+def mark_stripes(the_map: Map, layout: StripeLayout) -> list[tuple[Point, Point]]:
+    """The centre line of each stripe of ``the_map``'s tape marks, across the line.
 
     A mark on the arrival of directed path ``p`` lies on ``p``'s reference line before
     its crossroad, each stripe ``layout.stripe_spans_m`` from the crossroad's centre.
@@ -401,8 +401,8 @@ def mark_stripes(world: Map, layout: StripeLayout) -> list[tuple[Point, Point]]:
     """
     half_across = max(0.0, (layout.across_m - layout.stripe_m) / 2)
     out: list[tuple[Point, Point]] = []
-    for name, count in sorted(world.arrival_marks.items()):
-        path = world.directed_paths[name]
+    for name, count in sorted(the_map.arrival_marks.items()):
+        path = the_map.directed_paths[name]
         length = path.length_m
         for far, near in layout.stripe_spans_m(count):
             pose = point_along(path.geometry, length - (far + near) / 2)
@@ -448,7 +448,7 @@ DEFAULT_ON_PATH_M = 0.3
 """How far along a directed path ``--start d1`` puts the robot: past the crossroad's tape."""
 
 
-def start_pose(world: Map, start: str) -> Pose:
+def start_pose(the_map: Map, start: str) -> FloorPose:
     """The pose a start spec names.
 
     ``d1`` or ``d1@0.5``: on directed path ``d1``, that many metres along it (default
@@ -460,10 +460,10 @@ def start_pose(world: Map, start: str) -> Pose:
     """
     if ":" in start:
         name, _, branch_name = start.partition(":")
-        if name not in world.crossroads:
+        if name not in the_map.crossroads:
             raise UsageError(
-                f"--start {start}: no crossroad {name!r} in map {world.name!r}",
-                hint="crossroads: " + ", ".join(sorted(world.crossroads)),
+                f"--start {start}: no crossroad {name!r} in map {the_map.name!r}",
+                hint="crossroads: " + ", ".join(sorted(the_map.crossroads)),
             )
         try:
             branch = Branch[branch_name.upper()]
@@ -471,23 +471,23 @@ def start_pose(world: Map, start: str) -> Pose:
             raise UsageError(
                 f"--start {start}: {branch_name!r} is not a branch", hint="branches are E, N, W, S"
             ) from None
-        departing = world.departing_by_branch(name, branch)
+        departing = the_map.departing_by_branch(name, branch)
         if departing is None:
-            have = ", ".join(f"{name}:{b.name}" for b in world.branches(name))
+            have = ", ".join(f"{name}:{b.name}" for b in the_map.branches(name))
             raise UsageError(
                 f"--start {start}: no path leaves {name} through {branch.name}", hint=f"try {have}"
             )
         (x0, y0), (x1, y1) = departing.geometry[0], departing.geometry[1]
-        return Pose(x0, y0, math.atan2(y1 - y0, x1 - x0))
+        return FloorPose(x0, y0, math.atan2(y1 - y0, x1 - x0))
     name, _, along = start.partition("@")
-    if name not in world.directed_paths:
+    if name not in the_map.directed_paths:
         raise UsageError(
-            f"--start {start}: no directed path {name!r} in map {world.name!r}",
+            f"--start {start}: no directed path {name!r} in map {the_map.name!r}",
             hint="use a directed path like "
-            + ", ".join(sorted(world.directed_paths)[:4])
+            + ", ".join(sorted(the_map.directed_paths)[:4])
             + " or CROSSROAD:BRANCH like A:E",
         )
-    path = world.directed_paths[name]
+    path = the_map.directed_paths[name]
     if along:
         try:
             distance = float(along)
@@ -503,7 +503,7 @@ def start_pose(world: Map, start: str) -> Pose:
     return point_along(path.geometry, distance)
 
 
-def point_along(line: Sequence[Point], distance_m: float) -> Pose:
+def point_along(line: Sequence[Point], distance_m: float) -> FloorPose:
     """The pose ``distance_m`` along a polyline, facing along it."""
     left = distance_m
     for (x0, y0), (x1, y1) in itertools.pairwise(line):
@@ -513,7 +513,7 @@ def point_along(line: Sequence[Point], distance_m: float) -> Pose:
         heading = math.atan2(y1 - y0, x1 - x0)
         if left <= seg:
             t = left / seg
-            return Pose(x0 + t * (x1 - x0), y0 + t * (y1 - y0), heading)
+            return FloorPose(x0 + t * (x1 - x0), y0 + t * (y1 - y0), heading)
         left -= seg
     (x0, y0), (x1, y1) = line[-2], line[-1]
-    return Pose(x1, y1, math.atan2(y1 - y0, x1 - x0))
+    return FloorPose(x1, y1, math.atan2(y1 - y0, x1 - x0))

@@ -16,13 +16,13 @@ from roomba_dsl.map.model import Map
 from roomba_dsl.robot.link import Link
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.robot.oirobot import OIRobot
+from roomba_dsl.sim.device import VirtualPort, VirtualRoomba, build_device
 from roomba_dsl.sim.scenario import DEFAULT_SCENARIO, Scenario
 from roomba_dsl.sim.truth import FloorTruth
-from roomba_dsl.sim.virtual_roomba import VirtualPort, VirtualRoomba, build_device
 
 
 def lockstep_robot(
-    world: Map,
+    the_map: Map,
     start: str,
     profile: RobotProfile,
     scenario: Scenario = DEFAULT_SCENARIO,
@@ -40,10 +40,10 @@ def lockstep_robot(
     Raises:
         UsageError: ``start`` names nothing on the map.
     """
-    device = build_device(world, start, scenario, profile.odometry, profile.marks.layout)
+    device = build_device(the_map, start, scenario, profile.odometry, profile.marks.layout)
     the_port = port(device)
     link = Link(
         "virtual", mode=mode, opener=lambda url, timeout: the_port, clock=lambda: device.time_s
     )
-    robot_options.setdefault("truth", FloorTruth(world, lambda: device.state.pose))
+    robot_options.setdefault("truth", FloorTruth(the_map, lambda: device.state.pose))
     return OIRobot(link, profile, **robot_options), device
