@@ -528,38 +528,95 @@ def crossroads_distribution(
     table = policies[0].table
     if any(p.table is not table for p in policies):
         raise ValueError("the policies are of different maps")
-    size = table.size
     moves = [_chosen_moves(p) for p in policies]
-    # mass[leg][stage] over the directed paths; a leg's done stage hands on to the next.
-    mass = [np.zeros((p.done_stage, size + 1)) for p in policies]
+    # mass[leg][stage] over the directed paths (None: no mass in that leg, which a
+    # long mission's legs mostly are); a leg's done stage hands on to the next.
+    mass: list[FloatArray | None] = [None] * len(policies)
+    keys: dict[tuple[int, int], IntArray] = {}
     pmf = [_enter(policies, mass, 0, table.index[start], 1.0)]
     done = pmf[0]
     while done < until and len(pmf) <= max_steps:
         finished = 0.0
-        moved = [np.zeros_like(m) for m in mass]
-        for leg, policy in enumerate(policies):
-            probs = moves[leg]
-            for stage in range(policy.done_stage):
-                here = np.flatnonzero(mass[leg][stage, :size])
-                if here.size == 0:
-                    continue
-                weights = probs[stage][:, here] * mass[leg][stage, here]
-                targets = table.succ[:, here]
-                after = policy.advance[stage][np.minimum(targets, size - 1)]
-                flat = np.bincount(
-                    (after * (size + 1) + targets).ravel(),
-                    weights=weights.ravel(),
-                    minlength=(policy.done_stage + 1) * (size + 1),
-                ).reshape(policy.done_stage + 1, size + 1)
-                moved[leg] += flat[: policy.done_stage]
-                for s in np.flatnonzero(flat[policy.done_stage, :size]):
-                    finished += _enter(
-                        policies, moved, leg + 1, int(s), float(flat[policy.done_stage, s])
-                    )
-        mass = moved
+        moved: list[FloatArray | None] = [None] * len(policies)
+        for leg, here in enumerate(mass):
+            if here is not None:
+                finished += _move_leg(policies, moves[leg], here, moved, leg, keys)
+        mass = [m if m is not None and m.any() else None for m in moved]
         pmf.append(finished)
         done += finished
     return np.array(pmf)
+
+
+def _move_leg(
+    policies: Sequence[GoPolicy],
+    probs: FloatArray,
+    mass: FloatArray,
+    moved: list[FloatArray | None],
+    leg: int,
+    cache: dict[tuple[int, int], IntArray],
+) -> float:
+    """One crossroad of leg ``leg``'s ``mass`` into ``moved``; returns the mass that
+    finished the last leg.
+
+    Each sum adds the same terms in the same order (successor, then state) as a
+    ``bincount`` over the states holding mass: over every state where that is most of
+    them (the other states add zeros), over the distinct keys where it is a few."""
+    policy = policies[leg]
+    table, stages = policy.table, policy.done_stage
+    size = table.size
+    width = size + 1
+    finished = 0.0
+    target = moved[leg]
+    if target is None:
+        target = moved[leg] = np.zeros((stages, width))
+    for stage in range(stages):
+        held = int(np.count_nonzero(mass[stage, :size]))
+        if held == 0:
+            continue
+        if held * SPARSE_SHARE < size:
+            here = np.flatnonzero(mass[stage, :size])
+            weights = probs[stage][:, here] * mass[stage, here]
+            targets = table.succ[:, here]
+            after = policy.advance[stage][np.minimum(targets, size - 1)]
+            keys, where = np.unique((after * width + targets).ravel(), return_inverse=True)
+            sums = np.bincount(where.ravel(), weights=weights.ravel())
+            going = keys < stages * width
+            target.ravel()[keys[going]] += sums[going]
+            ended, ended_mass = keys[~going] - stages * width, sums[~going]
+        else:
+            weights = probs[stage][:, :size] * mass[stage, :size]
+            flat = np.bincount(
+                _move_keys(policy, stage, cache).ravel(),
+                weights=weights.ravel(),
+                minlength=(stages + 1) * width,
+            )
+            target += flat[: stages * width].reshape(stages, width)
+            ended = np.flatnonzero(flat[stages * width :])
+            ended_mass = flat[stages * width :][ended]
+        for s, p in zip(ended.tolist(), ended_mass.tolist(), strict=True):
+            if s < size and p != 0.0:
+                finished += _enter(policies, moved, leg + 1, s, p)
+    return finished
+
+
+SPARSE_SHARE = 8
+"""A leg stage whose mass is on fewer than 1 / SPARSE_SHARE of the states is moved over
+those states alone (a sort of their keys); otherwise over every state."""
+
+
+def _move_keys(policy: GoPolicy, stage: int, cache: dict[tuple[int, int], IntArray]) -> IntArray:
+    """(K, S) where the mass on each state goes through each successor, as the flat
+    index ``stage after * (S + 1) + successor`` (kept in ``cache`` for the call)."""
+    found = cache.get((id(policy), stage))
+    if found is not None:
+        return found
+    table = policy.table
+    size = table.size
+    targets = table.succ[:, :size]
+    after = policy.advance[stage][np.minimum(targets, size - 1)]
+    keys: IntArray = after * (size + 1) + targets
+    cache[id(policy), stage] = keys
+    return keys
 
 
 def _chosen_moves(policy: GoPolicy) -> FloatArray:
@@ -574,14 +631,18 @@ def _chosen_moves(policy: GoPolicy) -> FloatArray:
 
 
 def _enter(
-    policies: Sequence[GoPolicy], mass: list[FloatArray], leg: int, s: int, p: float
+    policies: Sequence[GoPolicy], mass: list[FloatArray | None], leg: int, s: int, p: float
 ) -> float:
     """Put mass ``p`` arriving on ``s`` into leg ``leg`` (through the legs it completes at
     once); returns the mass that finished the last leg."""
     while leg < len(policies):
-        stage = int(policies[leg].advance[0, s])
-        if stage < policies[leg].done_stage:
-            mass[leg][stage, s] += p
+        policy = policies[leg]
+        stage = int(policy.advance[0, s])
+        if stage < policy.done_stage:
+            target = mass[leg]
+            if target is None:
+                target = mass[leg] = np.zeros((policy.done_stage, policy.table.size + 1))
+            target[stage, s] += p
             return 0.0
         leg += 1
     return p
