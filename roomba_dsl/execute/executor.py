@@ -1,7 +1,8 @@
 """The executor: one closed loop that runs a mission's legs on any Robot.
 
 At every crossroad: the robot reports the segment it drove; the Bayes filter is
-updated with the action taken before the segment and the segment's odometry; the
+stepped (over the belief's support once it is localized: :meth:`Localizer.step`) with
+the action taken before the segment, the rotation there and the segment's odometry; the
 crossroad step (:func:`roomba_dsl.execute.step.crossroad`: the pilot decides from the
 belief, the trip records it) gives the action; the robot performs it. Every step is a
 record in the trip log when one is given. The same loop runs the topological simulator
@@ -74,7 +75,7 @@ def execute(
     """
     pilot = Pilot(legs, the_map, replan, config or PilotConfig())
     trip = Trip(pilot.start(start))
-    log_belief = localizer.initial(start)
+    belief_now = localizer.initial_sparse(start)
     reports: list[CrossroadReport] = []
     samples_kept: list[np.ndarray] = []
     outcome: Outcome | None = None
@@ -93,10 +94,12 @@ def execute(
             action_before = trip.last_action
             rotation = measure_rotation(previous, segment.samples)
             previous = segment.samples
-            estimate = localizer.update(log_belief, action_before, segment.samples, rotation)
-            log_belief = estimate.log_belief
-            top = localizer.top(log_belief, 3)
-            top_c = localizer.top_crossroads(log_belief, 2)
+            estimate = localizer.step(
+                belief_now, action_before, segment.samples, rotation_rad=rotation
+            )
+            belief_now = estimate.belief
+            top = localizer.top(belief_now, 3)
+            top_c = localizer.top_crossroads(belief_now, 2)
             belief = Belief(top[0][0], top[0][1], top_c[0][0], top_c[0][1])
             decision = crossroad(pilot, trip, belief, segment.true_path)
             report = _report(trip, segment, top, top_c, decision)

@@ -8,10 +8,10 @@ running advance together, one crossroad per step:
 1. **drive**: the trials are grouped by the directed path they are driving; each draws
    its noise from its own generator (:func:`roomba_dsl.sim.noise.draw_noise`), then
    :func:`roomba_dsl.sim.noise.drive_courses` drives the whole group at once;
-2. **filter**: each group's segments are resampled at once (:class:`Resampled`), all
-   trials' are matched at once (:meth:`Localizer.measure_resampled`), then
-   :meth:`Localizer.advance_batch` predicts every trial with its own action and
-   corrects it;
+2. **filter**: each group's segments are resampled at once (:class:`Resampled`),
+   then :meth:`Localizer.step_batch` steps every trial's sparse belief with its own
+   action, rotation and segment (over its support once localized, densely where not:
+   :mod:`roomba_dsl.localize.sparse`), and :meth:`Localizer.best_sparse` reads them;
 3. **decide**: per trial, :func:`roomba_dsl.execute.step.crossroad`, the one crossroad
    step every driver takes (the pilot decides, the trip records it);
 4. **turn**: per trial, :meth:`TurnModel.draw` from its own generator.
@@ -44,6 +44,7 @@ from roomba_dsl.execute.simulation import Simulation
 from roomba_dsl.execute.step import Trip, crossroad
 from roomba_dsl.localize.odometry import Pose
 from roomba_dsl.localize.shape import Resampled
+from roomba_dsl.localize.sparse import SparseBelief, SparseBeliefs
 from roomba_dsl.localize.turns import (
     ARRIVE_WINDOW_M,
     DEPART_WINDOW_M,
@@ -60,6 +61,11 @@ from roomba_dsl.sim.noise import (
     drive_courses,
 )
 from roomba_dsl.sim.topological import TurnModel, odometry_drift_m
+
+MAX_BELIEF_ENTRIES = 1 << 23
+"""A flat belief (``start unknown``) is dense until the robot localizes: slots x states
+entries. Fewer slots keep those (and their copies in a step) within a few hundred MB
+(a 100x100 grid: 211 slots; a map under 4,096 paths: all 2,048)."""
 
 DEFAULT_SLOTS = 2048
 """Trials in flight at once: enough that each step's numpy calls are shared by many
@@ -98,21 +104,43 @@ class _Trial:
 
 class _Slots:
     """Every slot of the lock step, one row each: the trial in it (None: empty), its
-    log belief and its odometry track. The rows of the last two are what the batched
-    steps gather and scatter; a slot's three parts are only (re)set together, by
-    :meth:`seat`."""
+    belief and its odometry track. The beliefs are kept as the last step left them
+    (its rows in its order, :attr:`row_of` a slot's row) and the tracks by slot; a
+    slot's three parts are only (re)set together, by :meth:`seat`."""
 
-    def __init__(self, count: int, states: int) -> None:
+    def __init__(self, count: int, first: SparseBelief) -> None:
         self.trials: list[_Trial | None] = [None] * count
-        self.log_belief = np.empty((count, states))
+        self.first = first
+        self.beliefs = SparseBeliefs.of((first,))
+        self.row_of = np.zeros(count, dtype=np.intp)
+        self.fresh = np.ones(count, dtype=bool)
+        """Seated since the last step: the slot's belief is :attr:`first`."""
         self.tracks = Tracks(*(np.zeros(count) for _ in _TRACK_COLUMNS))
 
-    def seat(self, trial: _Trial, log_belief: npt.NDArray[np.float64]) -> None:
+    def seat(self, trial: _Trial) -> None:
         """Start ``trial`` in its slot: the filter's first belief, a fresh track."""
         self.trials[trial.slot] = trial
-        self.log_belief[trial.slot] = log_belief
+        self.fresh[trial.slot] = True
         for name in _TRACK_COLUMNS:
             getattr(self.tracks, name)[trial.slot] = getattr(_FRESH_TRACK, name)[0]
+
+    def beliefs_at(self, slots: npt.NDArray[np.intp]) -> SparseBeliefs:
+        """The beliefs of ``slots``, in that order."""
+        fresh = self.fresh[slots]
+        if not fresh.any():
+            return self.beliefs.take(self.row_of[slots])
+        new = fresh.nonzero()[0]
+        parts = [(new, SparseBeliefs.of([self.first] * new.shape[0]))]
+        if not fresh.all():
+            old = (~fresh).nonzero()[0]
+            parts.append((old, self.beliefs.take(self.row_of[slots[old]])))
+        return SparseBeliefs.stack(parts, slots.shape[0])
+
+    def store(self, slots: npt.NDArray[np.intp], beliefs: SparseBeliefs) -> None:
+        """Keep a step's ``beliefs`` of ``slots`` (every slot with a trial)."""
+        self.beliefs = beliefs
+        self.row_of[slots] = np.arange(slots.shape[0])
+        self.fresh[slots] = False
 
     def clear(self, slot: int) -> None:
         self.trials[slot] = None
@@ -145,9 +173,10 @@ def run_slots(
     in flight has finished."""
     pilot = sim.pilot
     turns = sim.turns or TurnModel(sim.the_map)
-    first_belief = sim.localizer.initial(sim.plan.start)
     pilot_start = pilot.start(sim.plan.start)
-    table = _Slots(slots, sim.localizer.size)
+    if sim.plan.start is None:
+        slots = max(1, min(slots, MAX_BELIEF_ENTRIES // sim.localizer.size))
+    table = _Slots(slots, sim.localizer.initial_sparse(sim.plan.start))
 
     def admit(slot: int) -> None:
         index = take()
@@ -156,7 +185,7 @@ def run_slots(
             return
         rng = np.random.default_rng(seeds[index])
         start = sim.true_start(rng)
-        table.seat(_Trial(slot, index, rng, start, start, Trip(pilot_start)), first_belief)
+        table.seat(_Trial(slot, index, rng, start, start, Trip(pilot_start)))
 
     for slot in range(slots):
         admit(slot)
@@ -225,10 +254,14 @@ def _drive_and_filter(
         running.extend(members)
     rows = np.array([trial.slot for trial in running])
     actions = [trial.trip.last_action for trial in running]
-    measured = localizer.measure_resampled(Resampled.concatenate(parts))
-    estimates = localizer.advance_batch(table.log_belief[rows], actions, measured, rotations)
-    table.log_belief[rows] = estimates.log_belief
-    state_i, p_state, crossroad_i, p_crossroad = localizer.best_batch(estimates.log_belief)
+    estimates = localizer.step_batch(
+        table.beliefs_at(rows),
+        actions,
+        Resampled.concatenate(parts),
+        rotations_rad=rotations,
+    )
+    table.store(rows, estimates.beliefs)
+    state_i, p_state, crossroad_i, p_crossroad = localizer.best_sparse(estimates.beliefs)
     names, crossroads = localizer.names, localizer.crossroads
     beliefs = [
         Belief(names[si], ps, crossroads[ci], pc)

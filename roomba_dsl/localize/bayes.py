@@ -66,6 +66,7 @@ from roomba_dsl.localize.sparse import (
     SparseParams,
     SparseTables,
     crossroad_mass,
+    far_cost_m,
     first_absent,
     log_totals,
     settle,
@@ -511,9 +512,10 @@ class SparseEstimates:
 Belief = FloatArray | SparseBelief
 """What the reading methods take: an ``(N,)`` log belief or a sparse one."""
 
-DENSE_CHUNK = 64
-"""Trials stepped dense at once: the dense step's (K, N, W) gather stays a few tens of
-MB on a 100x100 grid."""
+DENSE_CHUNK_ENTRIES = 1 << 22
+"""Transition entries (trials x states x W) a dense step takes at once: its (K, N, W)
+temporaries stay about 32 MB each (a 100x100 grid: 26 trials at once; the paper map:
+every trial in one call)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -550,6 +552,9 @@ class Localizer:
     """(C,) crossroads by most arrivals, then map order (how a floor ranks them)."""
     sparse: SparseTables
     sparse_params: SparseParams
+    far_m: float = 0.0
+    """:func:`~roomba_dsl.localize.sparse.far_cost_m` of the bank (0 on a map stepped
+    dense throughout)."""
 
     @classmethod
     def build(
@@ -580,6 +585,10 @@ class Localizer:
         arrival_counts = np.bincount(destination, minlength=len(crossroads))
         params = profile.localization
         bank = ReferenceBank.build(map_, params.resample_points)
+        sparse_params = sparse_params or SparseParams()
+        far_m = 0.0
+        if sparse_params.max_support(len(names)) > 0:
+            far_m = far_cost_m(bank, params.scale_min, params.scale_max)
         return cls(
             names=names,
             index=MappingProxyType(index),
@@ -600,7 +609,8 @@ class Localizer:
             _arrival_counts=arrival_counts,
             _by_arrivals=np.lexsort((np.arange(len(crossroads)), -arrival_counts)),
             sparse=SparseTables.build(src, prob),
-            sparse_params=sparse_params or SparseParams(),
+            sparse_params=sparse_params,
+            far_m=far_m,
         )
 
     @property
@@ -809,14 +819,18 @@ class Localizer:
         action: Action | None,
         samples: npt.ArrayLike,
         edge_log_factor: EdgeLogFactor | None = None,
+        rotation_rad: float | None = None,
     ) -> SparseEstimate:
         """:meth:`update` over the belief's support where that is close enough to the
-        dense step, the dense step where not (:mod:`roomba_dsl.localize.sparse`)."""
+        dense step, the dense step where not (:mod:`roomba_dsl.localize.sparse`); with
+        the rotation measured at the crossroad as :meth:`update` takes it."""
         rows = np.asarray(samples, dtype=float)
         xy = rows[:, 1:3] if rows.ndim == 2 and rows.shape[1] >= 3 else rows.reshape(-1, 2)
         segments = Resampled.of(xy[None, :, 0], xy[None, :, 1], self.bank.points)
         beliefs = SparseBeliefs.of((belief,))
-        return self.step_batch(beliefs, (action,), segments, edge_log_factor).row(0)
+        return self.step_batch(
+            beliefs, (action,), segments, edge_log_factor, rotations_rad=(rotation_rad,)
+        ).row(0)
 
     def step_batch(
         self,
@@ -824,21 +838,30 @@ class Localizer:
         actions: Sequence[Action | None],
         segments: Resampled,
         edge_log_factor: EdgeLogFactor | None = None,
+        *,
+        rotations_rad: Sequence[float | None] | None = None,
     ) -> SparseEstimates:
         """:meth:`step` of K trials, each with its action (None: no prediction) and its
         resampled segment; row k is bit for bit what trial k gives alone.
 
         Args:
             edge_log_factor: called with the trial's row in this batch.
+            rotations_rad: the rotation measured at each trial's crossroad (None: not
+                measured). A dense step weighs the transitions by it as
+                :meth:`advance_batch` does (the same numbers); a sparse step takes it
+                as an edge factor (:meth:`turn_log_factor`).
         """
         count = beliefs.count
         limit = self.sparse_params.max_support(self.size)
         sizes = beliefs.counts
-        if count == 1 and 0 < sizes[0] <= limit:  # one trial, sparse: the short way
-            alone = self._sparse_alone(beliefs, actions[0], segments, edge_log_factor)
+        turned = self.turn_log_factor(actions, rotations_rad) if limit > 0 else None
+        sparse_factor = _product(edge_log_factor, turned)
+        dense = (sizes == 0) | (sizes > limit)
+        if count == 1 and not dense[0]:  # one trial, sparse: the short way
+            alone = self._sparse_alone(beliefs, actions[0], segments, sparse_factor)
             if alone is not None:
                 return alone
-        dense = (sizes == 0) | (sizes > limit)
+            dense[0] = True  # the same as the general way finds
         evidence, entropy = np.zeros(count), np.full(count, math.nan)
         unmatched, reset = np.zeros(count, dtype=bool), np.zeros(count, dtype=bool)
         parts: list[tuple[IntArray, SparseBeliefs]] = []
@@ -858,7 +881,7 @@ class Localizer:
                 beliefs if whole else beliefs.take(rows),
                 codes,
                 segments if whole else segments.take(rows),
-                edge_log_factor if whole else _on_rows(edge_log_factor, rows),
+                sparse_factor if whole else _on_rows(sparse_factor, rows),
             )
             if outcome.done.shape[0]:
                 done = rows[outcome.done]
@@ -866,16 +889,20 @@ class Localizer:
                 evidence[done] = outcome.log_evidence
             dense[rows[outcome.dense]] = True
         todo = dense.nonzero()[0]
-        for at in range(0, todo.shape[0], DENSE_CHUNK):
-            chunk = todo[at : at + DENSE_CHUNK]
+        width = self.sparse.dst.shape[2]
+        chunk_rows = max(1, DENSE_CHUNK_ENTRIES // (self.size * width))
+        for at in range(0, todo.shape[0], chunk_rows):
+            chunk = todo[at : at + chunk_rows]
+            rows_list = chunk.tolist()
             # A support the next prediction can fan out (W successors a state)
             # and still step sparse.
             settled, estimates = self._dense_steps(
-                beliefs.take(chunk),
-                [actions[r] for r in chunk.tolist()],
-                segments.take(chunk),
+                beliefs if chunk.shape[0] == count else beliefs.take(chunk),
+                [actions[r] for r in rows_list],
+                segments if chunk.shape[0] == count else segments.take(chunk),
                 _on_rows(edge_log_factor, chunk),
-                limit // self.sparse.dst.shape[2],
+                limit // width,
+                None if rotations_rad is None else [rotations_rad[r] for r in rows_list],
             )
             parts.append((chunk, settled))
             evidence[chunk] = estimates.log_evidence
@@ -935,16 +962,16 @@ class Localizer:
         segments: Resampled,
         edge_log_factor: EdgeLogFactor | None,
         limit: int,
+        rotations_rad: Sequence[float | None] | None,
     ) -> tuple[SparseBeliefs, Estimates]:
         """The dense step (:meth:`advance_batch`'s numbers) of a few trials, each posterior
         handed back as a support where it fits (:func:`~roomba_dsl.localize.sparse.settle`)."""
         log_beliefs = beliefs.dense()
-        priors = self.priors_batch(log_beliefs, actions, edge_log_factor)
+        priors = self.priors_batch(log_beliefs, actions, edge_log_factor, rotations_rad)
         estimates = self.correct_batch(priors, self.measure_resampled(segments))
         kidnap = self.params.kidnap_p
         if limit <= 0:  # a map stepped dense throughout: nothing to hand back
-            dense_rows = [SparseBelief.of_dense(row) for row in estimates.log_belief]
-            return SparseBeliefs.of(dense_rows), estimates
+            return SparseBeliefs.of_dense_rows(estimates.log_belief), estimates
         # A belief whose effective number of states (e^entropy) is past e x the room
         # would hardly fit it: it stays dense untried (the safe side: a dense belief is
         # the dense filter's; trying costs a third of a dense step).
@@ -968,9 +995,40 @@ class Localizer:
             )
         return SparseBeliefs.of(settled), estimates
 
+    def turn_log_factor(
+        self,
+        actions: Sequence[Action | None],
+        rotations_rad: Sequence[float | None] | None,
+    ) -> EdgeLogFactor | None:
+        """Turn evidence as an edge factor: for trial k arriving on ``src`` and leaving on
+        ``dst``, ``log p(r_k | turn src -> dst)`` less the log of its marginal over
+        ``src``'s exits under the trial's action. Multiplied into the transition, that
+        is :func:`with_turn_evidence`'s reweighted, renormalised table (up to rounding).
+        None when no trial measured a rotation.
+        """
+        if rotations_rad is None or all(r is None for r in rotations_rad):
+            return None
+        measured = np.array([0.0 if r is None else r for r in rotations_rad])
+        has = np.array([r is not None for r in rotations_rad])
+        stay = self.sparse.stay
+        codes = np.array([stay if a is None else _ACTION_CODE[a] for a in actions], dtype=np.intp)
+        geometry, rotation, tables = self.turn_geometry, self.rotation, self.sparse
+
+        def factor(trial: IntArray, src: IntArray, dst: IntArray) -> FloatArray:
+            r = measured[trial]
+            log_p = rotation.log_likelihood(r, geometry.nominal_rad(src, dst))
+            exits, p_exit = tables.dst[codes[trial], src], tables.prob[codes[trial], src]
+            nominal = geometry.nominal_rad(src[..., None], exits)
+            each = p_exit * np.exp(rotation.log_likelihood(r[..., None], nominal))
+            marginal = np.add.reduce(each, axis=-1)
+            out: FloatArray = np.where(has[trial], log_p - np.log(marginal), 0.0)
+            return out
+
+        return factor
+
     def _model(self) -> FilterModel:
         p = self.params
-        return FilterModel(p.kidnap_p, p.tau_m, p.gate_m, p.scale_min, p.scale_max)
+        return FilterModel(p.kidnap_p, p.tau_m, p.gate_m, p.scale_min, p.scale_max, self.far_m)
 
     # -- reading beliefs -------------------------------------------------------------
 
@@ -1080,7 +1138,8 @@ class Localizer:
         """:meth:`best_batch` of sparse beliefs: per row the most likely state and
         crossroad with their probabilities, bit for bit what :meth:`top` and
         :meth:`top_crossroads` give for the row alone (ties: map order). Most rows are
-        read together; a dense row, or one whose floor could hold the best, alone."""
+        read together (dense rows apart from sparse ones); a row whose floor could hold
+        the best, alone."""
         count = beliefs.count
         state, crossroad = np.zeros(count, dtype=np.intp), np.zeros(count, dtype=np.intp)
         p_state, p_crossroad = np.zeros(count), np.zeros(count)
@@ -1104,6 +1163,13 @@ class Localizer:
             crossroad[rows] = mass.crossroad[first_c]
             p_crossroad[rows] = best_c
             together[rows[~clear]] = False
+        whole = sizes == self.size
+        if whole.any():  # dense rows: read together, as best_batch reads them
+            rows = whole.nonzero()[0]
+            together[rows] = True
+            dense_rows = beliefs if rows.shape[0] == count else beliefs.take(rows)
+            picked = self.best_batch(dense_rows.dense())
+            state[rows], p_state[rows], crossroad[rows], p_crossroad[rows] = picked
         for k in (~together).nonzero()[0].tolist():
             belief = beliefs.row(k)
             ((path, p),) = self.top(belief, 1)
@@ -1131,6 +1197,19 @@ def _arrival_table(destination: IntArray, crossroads: int) -> tuple[IntArray, Fl
     arrivals[destination[order], slot] = order
     weight[destination[order], slot] = 1.0
     return arrivals, weight
+
+
+def _product(a: EdgeLogFactor | None, b: EdgeLogFactor | None) -> EdgeLogFactor | None:
+    """Both edge factors at once (their logs add); either alone when the other is None."""
+    if a is None or b is None:
+        return a if b is None else b
+    first, second = a, b
+
+    def both(trial: IntArray, src: IntArray, dst: IntArray) -> FloatArray:
+        out: FloatArray = first(trial, src, dst) + second(trial, src, dst)
+        return out
+
+    return both
 
 
 def _on_rows(factor: EdgeLogFactor | None, rows: IntArray) -> EdgeLogFactor | None:

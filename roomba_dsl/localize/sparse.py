@@ -47,12 +47,19 @@ a. the predicted support is empty (a flat belief: start unknown, or after a dens
    step that left it wide) or larger than ``max_support_fraction`` of the states;
 b. the floor's estimated posterior mass exceeds ``floor_mass``: its approximation
    (2, 3) could move the support's probabilities by about that much;
-c. a path off the support matching perfectly (``J = 0``) could reach ``kidnap_ratio``
-   of the best support path's posterior: ``f'_max (1 + L_gate) >= kidnap_ratio
-   max_{S'} p L``. This bound is rigorous: when it does not fire, no path off the
-   support can have more than ``kidnap_ratio`` of the top one's posterior, so the
-   argmax is in the support (and is the dense step's). It is also what notices a
-   kidnap: the support then fits badly;
+c. a path off the support could reach ``kidnap_ratio`` of the best support path's
+   posterior: ``f'_max L_else >= kidnap_ratio max_{S'} p L``. First with a perfect
+   match (``L_else = 1 + L_gate``, ``J = 0``); where that fires (a segment the support
+   fits only roughly: about one step in nine on a grid), again with the best
+   likelihood a path off the support can have: the best of the distinct shapes whose
+   length lies in the band widened to twice its width (measured), and for every other
+   shape ``J >= J_far - J_top``, where ``J_far`` (:attr:`FilterModel.far_m`) is the
+   least cost between two of the map's shapes outside each other's widened band and
+   ``J_top`` the support's best fit (the triangle inequality of the cost, through the
+   support's shape). When it does not fire, no path off the support can have more than
+   ``kidnap_ratio`` of the top one's posterior, so the argmax is in the support (and is
+   the dense step's). It is also what notices a kidnap: the support then fits badly,
+   and the paths where the robot now is fit well;
 d. no support path has ``J <= J_gate`` (the dense step decides ``unmatched``), or a
    value is not finite (the dense step decides ``reset``).
 
@@ -74,7 +81,6 @@ is measured by benchmarks/bench_localize_sparse.py and held by tests/test_sparse
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -89,6 +95,7 @@ from roomba_dsl.localize.shape import (
     Resampled,
     pair_costs,
     polyline_lengths,
+    resampled_costs,
     segment_energies,
 )
 
@@ -262,6 +269,18 @@ class SparseBeliefs:
             np.array([b.log_floor for b in rows], dtype=float),
         )
 
+    @classmethod
+    def of_dense_rows(cls, log_beliefs: FloatArray) -> SparseBeliefs:
+        """``(K, N)`` dense log beliefs as they are (every state in each row's support)."""
+        count, n = log_beliefs.shape
+        return cls(
+            n,
+            np.arange(0, count * n + 1, n, dtype=np.intp),
+            np.tile(every_state(n), count),
+            log_beliefs.ravel().copy(),
+            np.full(count, -math.inf),
+        )
+
     @property
     def count(self) -> int:
         return int(self.bounds.shape[0]) - 1
@@ -297,14 +316,11 @@ class SparseBeliefs:
 
     def dense(self) -> FloatArray:
         """``(K, N)`` log beliefs."""
-        out = np.empty((self.count, self.size))
-        bounds = self.bounds.tolist()
-        for k, (lo, hi) in enumerate(itertools.pairwise(bounds)):
-            if hi - lo == self.size:  # a dense row: its values as they are
-                out[k] = self.log_p[lo:hi]
-            else:
-                out[k] = self.log_floor[k]
-                out[k, self.states[lo:hi]] = self.log_p[lo:hi]
+        if self.states.shape[0] == self.count * self.size:  # every row dense
+            values: FloatArray = self.log_p.reshape(self.count, self.size).copy()
+            return values
+        out = np.repeat(self.log_floor[:, None], self.size, axis=1)
+        out[_row_index(self.counts), self.states] = self.log_p
         return out
 
     @classmethod
@@ -357,6 +373,33 @@ class FilterModel:
     gate_m: float
     scale_min: float
     scale_max: float
+    far_m: float = 0.0
+    """The least cost J between two of the map's shapes outside each other's widened
+    length band (:func:`far_cost_m`); 0 claims nothing (the perfect-match bound)."""
+
+
+FAR_SHAPES = 1000
+"""Maps with more distinct shapes do not compute :func:`far_cost_m` (U x U pairs)."""
+
+
+def far_cost_m(bank: ReferenceBank, scale_min: float, scale_max: float) -> float:
+    """The least cost between a shape of ``bank`` (as a segment) and another shape whose
+    length lies outside its band widened to twice its width; 0 where none or the bank
+    has more than :data:`FAR_SHAPES` shapes."""
+    count = int(bank.shapes.shape[0])
+    if count > FAR_SHAPES:
+        return 0.0
+    lo, hi = _widened(scale_min, scale_max)
+    segments = Resampled.of(bank.x, bank.y, bank.points)
+    costs = resampled_costs(bank, segments, scale_min, scale_max)
+    ratio = bank.shape_lengths_m[None, :] / polyline_lengths(bank.x, bank.y)[:, None]
+    outside = (ratio < lo) | (ratio > hi)
+    return float(costs[outside].min()) if outside.any() else 0.0
+
+
+def _widened(scale_min: float, scale_max: float) -> tuple[float, float]:
+    """The scale band widened to twice its width about 1."""
+    return 1.0 - 2.0 * (1.0 - scale_min), 1.0 + 2.0 * (scale_max - 1.0)
 
 
 def sparse_step(
@@ -658,11 +701,17 @@ def _correct(
     else_mass = np.exp(log_else - log_z)
     # -- the criterion (module docstring, a-d) ---------------------------------------
     perfect = np.log(pred.spread_max) + peak + math.log1p(math.exp(floor_lik))
+    best_cost = np.minimum.reduceat(costs, starts)
+    near = perfect >= math.log(params.kidnap_ratio) + top
+    if near.any():
+        rows_near = near.nonzero()[0]
+        best_else = _best_elsewhere(bank, model, segments, rows_near, seg_length, best_cost)
+        near[rows_near] = (
+            np.log(pred.spread_max[rows_near]) + peak[rows_near] + best_else
+            >= math.log(params.kidnap_ratio) + top[rows_near]
+        )
     dense = (
-        (else_mass > params.floor_mass)
-        | (perfect >= math.log(params.kidnap_ratio) + top)
-        | (np.minimum.reduceat(costs, starts) > model.gate_m)
-        | ~np.isfinite(log_z)
+        (else_mass > params.floor_mass) | near | (best_cost > model.gate_m) | ~np.isfinite(log_z)
     )
     # -- prune: history mass at most prune_mass / |S'| per state; the top one stays --
     log_history = (np.log(pred.history) + at(peak)) + log_lik - at(log_z)
@@ -680,6 +729,47 @@ def _correct(
     bounds = np.zeros(k + 1, dtype=np.intp)
     np.add.accumulate(kept, out=bounds[1:])
     return SparseBeliefs(n, bounds, q[keep], log_post[keep], log_floor), log_z, dense
+
+
+def _best_elsewhere(
+    bank: ReferenceBank,
+    model: FilterModel,
+    segments: Resampled,
+    rows: IntArray,
+    seg_length: FloatArray,
+    best_cost: FloatArray,
+) -> FloatArray:
+    """``(R,)`` the most log likelihood a path off the support can have, for ``rows``
+    (criterion c): the best shape in the widened band, measured, or ``J_far - J_top``
+    beyond it."""
+    lo, hi = _widened(model.scale_min, model.scale_max)
+    by_length = _shapes_by_length(bank)
+    lengths = bank.shape_lengths_m[by_length]
+    first = np.searchsorted(lengths, lo * seg_length[rows], side="left")
+    end = np.searchsorted(lengths, hi * seg_length[rows], side="right")
+    counts = end - first
+    beyond = np.maximum(model.far_m - best_cost[rows], 0.0)
+    least = beyond.copy()
+    if counts.any():
+        shapes = by_length[_slices(first, counts)]
+        pair_rows = np.repeat(rows, counts)
+        costs = _costs(bank, model, segments, pair_rows, shapes)
+        if not segments.finite.all():
+            costs[~segments.finite[pair_rows]] = math.inf
+        filled = counts > 0
+        starts = np.zeros(rows.shape[0], dtype=np.intp)
+        np.add.accumulate(counts[:-1], out=starts[1:])
+        least[filled] = np.minimum(beyond[filled], np.minimum.reduceat(costs, starts[filled]))
+    out: FloatArray = np.logaddexp(least * (-1.0 / model.tau_m), -model.gate_m / model.tau_m)
+    return out
+
+
+@lru_cache(maxsize=8)
+def _shapes_by_length(bank: ReferenceBank) -> IntArray:
+    """The bank's distinct shapes in order of length (read-only)."""
+    order = np.argsort(bank.shape_lengths_m, kind="stable").astype(np.intp)
+    order.flags.writeable = False
+    return order
 
 
 def sparse_entropy_fractions(beliefs: SparseBeliefs) -> FloatArray:
