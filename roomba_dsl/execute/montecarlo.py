@@ -5,9 +5,12 @@ TopologicalRobot) pays a few dozen numpy calls per crossroad on arrays of a doze
 numbers; that, not the arithmetic, is what a crossroad costs. Here the trials still
 running advance together, one crossroad per step:
 
-1. **drive**: the trials are grouped by the directed path they are driving; each draws
-   its noise from its own generator (:func:`roomba_dsl.sim.noise.draw_noise`), then
-   :func:`roomba_dsl.sim.noise.drive_courses` drives the whole group at once;
+1. **drive**: the trials are grouped by the kind of course they are driving (as many
+   simulation steps, spot turns at the same steps: :attr:`Course.kind`; on a grid,
+   thousands of paths are a few hundred kinds); each draws its noise from its own
+   generator (:func:`roomba_dsl.sim.noise.draw_noise`), then
+   :func:`roomba_dsl.sim.noise.drive_courses` drives the whole group at once, a course
+   per row;
 2. **filter**: each group's segments are resampled at once (:class:`Resampled`),
    then :meth:`Localizer.step_batch` steps every trial's sparse belief with its own
    action, rotation and segment (over its support once localized, densely where not:
@@ -52,6 +55,7 @@ from roomba_dsl.localize.turns import (
     window_headings_rad,
 )
 from roomba_dsl.sim.noise import (
+    Course,
     Drives,
     NoiseDraws,
     Track,
@@ -145,12 +149,12 @@ class _Slots:
     def clear(self, slot: int) -> None:
         self.trials[slot] = None
 
-    def by_driving(self) -> dict[str, list[_Trial]]:
-        """The running trials, grouped by the directed path they are driving."""
-        groups: dict[str, list[_Trial]] = {}
+    def by_kind(self, course: Callable[[str], Course]) -> dict[tuple[int, bytes], list[_Trial]]:
+        """The running trials, grouped by the kind of course they are driving."""
+        groups: dict[tuple[int, bytes], list[_Trial]] = {}
         for trial in self.trials:
             if trial is not None:
-                groups.setdefault(trial.driving, []).append(trial)
+                groups.setdefault(course(trial.driving).kind, []).append(trial)
         return groups
 
     def tracks_at(self, rows: npt.NDArray[np.intp]) -> Tracks:
@@ -187,10 +191,19 @@ def run_slots(
         start = sim.true_start(rng)
         table.seat(_Trial(slot, index, rng, start, start, Trip(pilot_start)))
 
+    paths = sim.the_map.directed_paths
+    courses: dict[str, Course] = {}
+
+    def course(path: str) -> Course:
+        found = courses.get(path)
+        if found is None:
+            found = courses[path] = course_for(paths[path].geometry, sim.profile, sim.noise)
+        return found
+
     for slot in range(slots):
         admit(slot)
-    while groups := table.by_driving():
-        running, beliefs = _drive_and_filter(sim, table, groups)
+    while groups := table.by_kind(course):
+        running, beliefs = _drive_and_filter(sim, table, groups, course)
         ended: list[tuple[int, RunResult]] = []
         for trial, belief in zip(running, beliefs, strict=True):
             decision = crossroad(pilot, trial.trip, belief, trial.driving)
@@ -232,22 +245,26 @@ def _rotations(members: list[_Trial], drives: Drives) -> list[float | None]:
 
 
 def _drive_and_filter(
-    sim: Simulation, table: _Slots, groups: dict[str, list[_Trial]]
+    sim: Simulation,
+    table: _Slots,
+    groups: dict[tuple[int, bytes], list[_Trial]],
+    course_of: Callable[[str], Course],
 ) -> tuple[list[_Trial], list[Belief]]:
     """The batched numerics of one step: every running trial drives its directed path
     to the next crossroad, and the filter takes in the segment. Returns the trials in
     the order they were batched, and the belief of each."""
-    paths, localizer = sim.the_map.directed_paths, sim.localizer
+    localizer = sim.localizer
     running: list[_Trial] = []
     parts: list[Resampled] = []
     rotations: list[float | None] = []
-    for path, members in groups.items():
-        course = course_for(paths[path].geometry, sim.profile, sim.noise)
-        draws = NoiseDraws.empty(course, len(members))
-        for row, trial in enumerate(members):
+    for members in groups.values():
+        driven = [course_of(trial.driving) for trial in members]
+        draws = NoiseDraws.empty(driven[0], len(members))
+        for row, (trial, course) in enumerate(zip(members, driven, strict=True)):
             draw_noise(draws, row, course, trial.rng, sim.noise)
         at = np.array([trial.slot for trial in members])
-        drives = drive_courses(course, table.tracks_at(at), draws, sim.profile, sim.noise)
+        stacked = Course.stack(driven)
+        drives = drive_courses(stacked, table.tracks_at(at), draws, sim.profile, sim.noise)
         table.move(at, drives.tracks)
         rotations.extend(_rotations(members, drives))
         parts.append(Resampled.of(drives.x_m, drives.y_m, localizer.bank.points))

@@ -143,6 +143,56 @@ class Course:
     """(2, 1) what the encoders count per metre a wheel really rolls, right then left
     (the model's wheel-diameter ratio and floor scale)."""
 
+    @property
+    def kind(self) -> tuple[int, bytes]:
+        """Courses of one kind (as many steps, rotations at the same steps) stack
+        (:meth:`stack`) and drive together."""
+        return self.ds.shape[-1], self.rot_at.tobytes()
+
+    @classmethod
+    def stack(cls, courses: Sequence[Course]) -> StackedCourse:
+        """K courses of one :attr:`kind` (and one noise model), one row each."""
+        first = courses[0]
+        if len(courses) == 1:
+            return StackedCourse(
+                first.ds[None],
+                first.dth[None],
+                first.rot_at,
+                first.rot_weight[None],
+                first.decay_step[None],
+                first.t_rel_s[None],
+                np.array([first.first_heading_rad]),
+                np.array([first.last_heading_rad]),
+                first.gain,
+            )
+        return StackedCourse(
+            np.stack([c.ds for c in courses]),
+            np.stack([c.dth for c in courses]),
+            first.rot_at,
+            np.stack([c.rot_weight for c in courses]),
+            np.stack([c.decay_step for c in courses]),
+            np.stack([c.t_rel_s for c in courses]),
+            np.array([c.first_heading_rad for c in courses]),
+            np.array([c.last_heading_rad for c in courses]),
+            first.gain,
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class StackedCourse:
+    """K courses of one kind as ``(K, ...)`` rows (see :class:`Course`): what
+    :func:`drive_courses` drives when the trials drive different paths."""
+
+    ds: FloatArray
+    dth: FloatArray
+    rot_at: npt.NDArray[np.intp]
+    rot_weight: FloatArray
+    decay_step: FloatArray
+    t_rel_s: FloatArray
+    first_heading_rad: FloatArray
+    last_heading_rad: FloatArray
+    gain: FloatArray
+
 
 def prepare_course(geometry: npt.ArrayLike, model: NoiseModel, profile: RobotProfile) -> Course:
     """Cut a reference polyline into steps (see :class:`Course`).
@@ -349,18 +399,20 @@ class Drives:
 
 
 def drive_courses(
-    course: Course,
+    course: Course | StackedCourse,
     tracks: Tracks,
     draws: NoiseDraws,
     profile: RobotProfile,
     model: NoiseModel = DEFAULT_NOISE,
 ) -> Drives:
-    """Drive K robots along one course at once, each with its own track and draws.
+    """Drive K robots along one course (or one row each of a stacked course) at once,
+    each with its own track and draws.
 
     Every operation works along a drive's row, so drive k is bit for bit what it gives
-    alone (:func:`drive_segment` is this with K = 1).
+    alone (:func:`drive_segment` is this with K = 1), whichever courses the other rows
+    drive.
     """
-    n = course.ds.shape[0]
+    n = course.ds.shape[-1]
     rotations = course.rot_at.shape[0]
     normal = draws.normal
     count = normal.shape[0]
