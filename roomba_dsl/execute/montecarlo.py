@@ -5,13 +5,16 @@ TopologicalRobot) pays a few dozen numpy calls per crossroad on arrays of a doze
 numbers; that, not the arithmetic, is what a crossroad costs. Here the trials still
 running advance together, one crossroad per step:
 
-1. **drive**: the trials are grouped by the directed path they are driving; each draws
-   its noise from its own generator (:func:`roomba_dsl.sim.noise.draw_noise`), then
-   :func:`roomba_dsl.sim.noise.drive_courses` drives the whole group at once;
-2. **filter**: each group's segments are resampled at once (:class:`Resampled`), all
-   trials' are matched at once (:meth:`Localizer.measure_resampled`), then
-   :meth:`Localizer.advance_batch` predicts every trial with its own action and
-   corrects it;
+1. **drive**: the trials are grouped by the kind of course they are driving (as many
+   simulation steps, spot turns at the same steps: :attr:`Course.kind`; on a grid,
+   thousands of paths are a few hundred kinds); each draws its noise from its own
+   generator (:func:`roomba_dsl.sim.noise.draw_noise`), then
+   :func:`roomba_dsl.sim.noise.drive_courses` drives the whole group at once, a course
+   per row;
+2. **filter**: each group's segments are resampled at once (:class:`Resampled`),
+   then :meth:`Localizer.step_batch` steps every trial's sparse belief with its own
+   action, rotation and segment (over its support once localized, densely where not:
+   :mod:`roomba_dsl.localize.sparse`), and :meth:`Localizer.best_sparse` reads them;
 3. **decide**: per trial, :func:`roomba_dsl.execute.step.crossroad`, the one crossroad
    step every driver takes (the pilot decides, the trip records it);
 4. **turn**: per trial, :meth:`TurnModel.draw` from its own generator.
@@ -44,6 +47,7 @@ from roomba_dsl.execute.simulation import Simulation
 from roomba_dsl.execute.step import Trip, crossroad
 from roomba_dsl.localize.odometry import Pose
 from roomba_dsl.localize.shape import Resampled
+from roomba_dsl.localize.sparse import SparseBelief, SparseBeliefs
 from roomba_dsl.localize.turns import (
     ARRIVE_WINDOW_M,
     DEPART_WINDOW_M,
@@ -51,6 +55,7 @@ from roomba_dsl.localize.turns import (
     window_headings_rad,
 )
 from roomba_dsl.sim.noise import (
+    Course,
     Drives,
     NoiseDraws,
     Track,
@@ -60,6 +65,11 @@ from roomba_dsl.sim.noise import (
     drive_courses,
 )
 from roomba_dsl.sim.topological import TurnModel, odometry_drift_m
+
+MAX_BELIEF_ENTRIES = 1 << 23
+"""A flat belief (``start unknown``) is dense until the robot localizes: slots x states
+entries. Fewer slots keep those (and their copies in a step) within a few hundred MB
+(a 100x100 grid: 211 slots; a map under 4,096 paths: all 2,048)."""
 
 DEFAULT_SLOTS = 2048
 """Trials in flight at once: enough that each step's numpy calls are shared by many
@@ -98,31 +108,53 @@ class _Trial:
 
 class _Slots:
     """Every slot of the lock step, one row each: the trial in it (None: empty), its
-    log belief and its odometry track. The rows of the last two are what the batched
-    steps gather and scatter; a slot's three parts are only (re)set together, by
-    :meth:`seat`."""
+    belief and its odometry track. The beliefs are kept as the last step left them
+    (its rows in its order, :attr:`row_of` a slot's row) and the tracks by slot; a
+    slot's three parts are only (re)set together, by :meth:`seat`."""
 
-    def __init__(self, count: int, states: int) -> None:
+    def __init__(self, count: int, first: SparseBelief) -> None:
         self.trials: list[_Trial | None] = [None] * count
-        self.log_belief = np.empty((count, states))
+        self.first = first
+        self.beliefs = SparseBeliefs.of((first,))
+        self.row_of = np.zeros(count, dtype=np.intp)
+        self.fresh = np.ones(count, dtype=bool)
+        """Seated since the last step: the slot's belief is :attr:`first`."""
         self.tracks = Tracks(*(np.zeros(count) for _ in _TRACK_COLUMNS))
 
-    def seat(self, trial: _Trial, log_belief: npt.NDArray[np.float64]) -> None:
+    def seat(self, trial: _Trial) -> None:
         """Start ``trial`` in its slot: the filter's first belief, a fresh track."""
         self.trials[trial.slot] = trial
-        self.log_belief[trial.slot] = log_belief
+        self.fresh[trial.slot] = True
         for name in _TRACK_COLUMNS:
             getattr(self.tracks, name)[trial.slot] = getattr(_FRESH_TRACK, name)[0]
+
+    def beliefs_at(self, slots: npt.NDArray[np.intp]) -> SparseBeliefs:
+        """The beliefs of ``slots``, in that order."""
+        fresh = self.fresh[slots]
+        if not fresh.any():
+            return self.beliefs.take(self.row_of[slots])
+        new = fresh.nonzero()[0]
+        parts = [(new, SparseBeliefs.of([self.first] * new.shape[0]))]
+        if not fresh.all():
+            old = (~fresh).nonzero()[0]
+            parts.append((old, self.beliefs.take(self.row_of[slots[old]])))
+        return SparseBeliefs.stack(parts, slots.shape[0])
+
+    def store(self, slots: npt.NDArray[np.intp], beliefs: SparseBeliefs) -> None:
+        """Keep a step's ``beliefs`` of ``slots`` (every slot with a trial)."""
+        self.beliefs = beliefs
+        self.row_of[slots] = np.arange(slots.shape[0])
+        self.fresh[slots] = False
 
     def clear(self, slot: int) -> None:
         self.trials[slot] = None
 
-    def by_driving(self) -> dict[str, list[_Trial]]:
-        """The running trials, grouped by the directed path they are driving."""
-        groups: dict[str, list[_Trial]] = {}
+    def by_kind(self, course: Callable[[str], Course]) -> dict[tuple[int, bytes], list[_Trial]]:
+        """The running trials, grouped by the kind of course they are driving."""
+        groups: dict[tuple[int, bytes], list[_Trial]] = {}
         for trial in self.trials:
             if trial is not None:
-                groups.setdefault(trial.driving, []).append(trial)
+                groups.setdefault(course(trial.driving).kind, []).append(trial)
         return groups
 
     def tracks_at(self, rows: npt.NDArray[np.intp]) -> Tracks:
@@ -145,9 +177,10 @@ def run_slots(
     in flight has finished."""
     pilot = sim.pilot
     turns = sim.turns or TurnModel(sim.the_map)
-    first_belief = sim.localizer.initial(sim.plan.start)
     pilot_start = pilot.start(sim.plan.start)
-    table = _Slots(slots, sim.localizer.size)
+    if sim.plan.start is None:
+        slots = max(1, min(slots, MAX_BELIEF_ENTRIES // sim.localizer.size))
+    table = _Slots(slots, sim.localizer.initial_sparse(sim.plan.start))
 
     def admit(slot: int) -> None:
         index = take()
@@ -156,12 +189,21 @@ def run_slots(
             return
         rng = np.random.default_rng(seeds[index])
         start = sim.true_start(rng)
-        table.seat(_Trial(slot, index, rng, start, start, Trip(pilot_start)), first_belief)
+        table.seat(_Trial(slot, index, rng, start, start, Trip(pilot_start)))
+
+    paths = sim.the_map.directed_paths
+    courses: dict[str, Course] = {}
+
+    def course(path: str) -> Course:
+        found = courses.get(path)
+        if found is None:
+            found = courses[path] = course_for(paths[path].geometry, sim.profile, sim.noise)
+        return found
 
     for slot in range(slots):
         admit(slot)
-    while groups := table.by_driving():
-        running, beliefs = _drive_and_filter(sim, table, groups)
+    while groups := table.by_kind(course):
+        running, beliefs = _drive_and_filter(sim, table, groups, course)
         ended: list[tuple[int, RunResult]] = []
         for trial, belief in zip(running, beliefs, strict=True):
             decision = crossroad(pilot, trial.trip, belief, trial.driving)
@@ -203,32 +245,40 @@ def _rotations(members: list[_Trial], drives: Drives) -> list[float | None]:
 
 
 def _drive_and_filter(
-    sim: Simulation, table: _Slots, groups: dict[str, list[_Trial]]
+    sim: Simulation,
+    table: _Slots,
+    groups: dict[tuple[int, bytes], list[_Trial]],
+    course_of: Callable[[str], Course],
 ) -> tuple[list[_Trial], list[Belief]]:
     """The batched numerics of one step: every running trial drives its directed path
     to the next crossroad, and the filter takes in the segment. Returns the trials in
     the order they were batched, and the belief of each."""
-    paths, localizer = sim.the_map.directed_paths, sim.localizer
+    localizer = sim.localizer
     running: list[_Trial] = []
     parts: list[Resampled] = []
     rotations: list[float | None] = []
-    for path, members in groups.items():
-        course = course_for(paths[path].geometry, sim.profile, sim.noise)
-        draws = NoiseDraws.empty(course, len(members))
-        for row, trial in enumerate(members):
+    for members in groups.values():
+        driven = [course_of(trial.driving) for trial in members]
+        draws = NoiseDraws.empty(driven[0], len(members))
+        for row, (trial, course) in enumerate(zip(members, driven, strict=True)):
             draw_noise(draws, row, course, trial.rng, sim.noise)
         at = np.array([trial.slot for trial in members])
-        drives = drive_courses(course, table.tracks_at(at), draws, sim.profile, sim.noise)
+        stacked = Course.stack(driven)
+        drives = drive_courses(stacked, table.tracks_at(at), draws, sim.profile, sim.noise)
         table.move(at, drives.tracks)
         rotations.extend(_rotations(members, drives))
         parts.append(Resampled.of(drives.x_m, drives.y_m, localizer.bank.points))
         running.extend(members)
     rows = np.array([trial.slot for trial in running])
     actions = [trial.trip.last_action for trial in running]
-    measured = localizer.measure_resampled(Resampled.concatenate(parts))
-    estimates = localizer.advance_batch(table.log_belief[rows], actions, measured, rotations)
-    table.log_belief[rows] = estimates.log_belief
-    state_i, p_state, crossroad_i, p_crossroad = localizer.best_batch(estimates.log_belief)
+    estimates = localizer.step_batch(
+        table.beliefs_at(rows),
+        actions,
+        Resampled.concatenate(parts),
+        rotations_rad=rotations,
+    )
+    table.store(rows, estimates.beliefs)
+    state_i, p_state, crossroad_i, p_crossroad = localizer.best_sparse(estimates.beliefs)
     names, crossroads = localizer.names, localizer.crossroads
     beliefs = [
         Belief(names[si], ps, crossroads[ci], pc)
