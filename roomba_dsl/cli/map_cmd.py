@@ -9,9 +9,9 @@ from typing import Any
 
 from roomba_dsl.cli.args import OUTPUT_FILE, SEED, GridSize
 from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
-from roomba_dsl.errors import Diagnostic, UsageError
-from roomba_dsl.fileio import write_text_atomic
-from roomba_dsl.map.load import load_map, validate_map
+from roomba_dsl.errors import Diagnostic, MapError, Severity, UsageError
+from roomba_dsl.fileio import read_input_bytes, write_text_atomic
+from roomba_dsl.map.load import load_map, load_map_bytes
 from roomba_dsl.map.model import Turn
 from roomba_dsl.map.yamlio import MAX_BYTES, dump_yaml
 
@@ -29,6 +29,23 @@ def register(top: Any, groups: dict[str, Any]) -> None:
     )
     p.add_argument("maps", nargs="+", metavar="MAP", help="map YAML files")
     p.add_argument("--json", action="store_true", help="print the diagnostics as JSON")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="report places the robot may not confirm on arrival (W501) as errors",
+    )
+    p.add_argument(
+        "--propose-marks",
+        action="store_true",
+        help="print the fewest tape marks that make every station (or, with --mission, "
+        "every crossroad it must confirm) confirmable, as YAML to paste into the map",
+    )
+    p.add_argument(
+        "--mission",
+        metavar="MISSION",
+        help="check the crossroads this mission must confirm instead of the stations",
+    )
+    p.add_argument("--profile", metavar="FILE", help="robot profile YAML (default Roomba 521)")
     p.set_defaults(handler=_validate)
 
     for kind, what in _SCHEMAS.items():
@@ -71,26 +88,60 @@ def _validate(args: argparse.Namespace) -> int:
     unreadable = False
     for file in args.maps:
         try:
-            diags = validate_map(file)
+            diags, proposal = _validate_one(file, args)
         except UsageError as exc:
             unreadable = True
-            diags = [Diagnostic("M000", str(exc))]
+            diags, proposal = [Diagnostic("M000", str(exc))], None
         every.extend(diags)
         if not args.json:
             if diags:
                 print_diagnostics(diags)
-            else:
-                print(f"{file}: ok")
+            if not any(d.severity is Severity.ERROR for d in diags):
+                print(f"{file}: ok" + (f" ({len(diags)} warning(s))" if diags else ""))
+            if proposal is not None:
+                sys.stdout.write(proposal)
     if args.json:
         print(diagnostics_json(every))
     if unreadable:
         return 2
-    if every:
+    errors = [d for d in every if d.severity is Severity.ERROR]
+    if errors:
         if not args.json:
-            files = len({d.span.file for d in every if d.span})
-            print(f"{len(every)} problem(s) in {files} file(s)", file=sys.stderr)
+            files = len({d.span.file for d in errors if d.span})
+            print(f"{len(errors)} problem(s) in {files} file(s)", file=sys.stderr)
         return 1
     return 0
+
+
+def _validate_one(file: str, args: argparse.Namespace) -> tuple[list[Diagnostic], str | None]:
+    """The diagnostics of one map file: its problems, or, for a valid map, the places
+    the robot may not confirm (W501); and the proposed marks when asked for."""
+    from roomba_dsl.localize.profile import load_profile
+
+    profile = load_profile(args.profile)
+    data = read_input_bytes(file, "map file", limit=MAX_BYTES + 1)
+    try:
+        the_map = load_map_bytes(file, data, profile.marks.layout)
+    except MapError as exc:
+        return list(exc.diagnostics), None
+    # numpy, the filter and the mission compiler only once there is a map to check.
+    from roomba_dsl.cli.lookalikes import (
+        lookalike_diagnostics,
+        proposed_marks_text,
+        station_targets,
+    )
+
+    targets = _mission_targets(args.mission, file) if args.mission else station_targets(the_map)
+    diags = lookalike_diagnostics(file, data, the_map, profile, targets, strict=args.strict)
+    proposal = proposed_marks_text(the_map, profile, targets) if args.propose_marks else None
+    return diags, proposal
+
+
+def _mission_targets(mission: str, map_file: str) -> tuple[str, ...]:
+    from roomba_dsl.cli.inputs import compile_mission_file
+    from roomba_dsl.cli.lookalikes import mission_targets
+
+    return mission_targets(compile_mission_file(mission, map_file).plan)
 
 
 _SCHEMAS = {

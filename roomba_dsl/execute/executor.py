@@ -1,7 +1,8 @@
 """The executor: one closed loop that runs a mission's legs on any Robot.
 
 At every crossroad: the robot reports the segment it drove; the Bayes filter is
-updated with the action taken before the segment and the segment's odometry; the
+updated with the action taken before the segment, the segment's odometry and the
+stripes of a tape mark read on it (where the robot reads them); the
 crossroad step (:func:`roomba_dsl.execute.step.crossroad`: the pilot decides from the
 belief, the trip records it) gives the action; the robot performs it. Every step is a
 record in the trip log when one is given. The same loop runs the topological simulator
@@ -93,7 +94,9 @@ def execute(
             action_before = trip.last_action
             rotation = measure_rotation(previous, segment.samples)
             previous = segment.samples
-            estimate = localizer.update(log_belief, action_before, segment.samples, rotation)
+            estimate = localizer.update(
+                log_belief, action_before, segment.samples, rotation, segment.stripes
+            )
             log_belief = estimate.log_belief
             top = localizer.top(log_belief, 3)
             top_c = localizer.top_crossroads(log_belief, 2)

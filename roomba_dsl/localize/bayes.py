@@ -20,6 +20,11 @@ for each ``x_j`` (:func:`with_turn_evidence`): the rotation says which turn was 
 from wherever the robot was, not where it was, so a mis-turn is seen at the crossroad
 where it happens. Without a rotation (the first segment, a gap) the model is as is.
 
+Tape marks: where the robot read a stripe count ``k`` before the crossroad
+(``Segment.stripes``), the correction is also weighted by ``p(k | the mark state s
+arrives with)`` (:mod:`roomba_dsl.localize.marks`, ``Map.arrival_mark``). No reading
+(None), or a map without marks, leaves the correction as it was, bit for bit.
+
 ``eps`` (the profile's ``kidnap_p``, 2 %) is the probability of being somewhere
 unexpected: a robot picked up and put down elsewhere, or a crossroad missed. It keeps
 every state's prior above ``eps / N``, so a kidnapped robot is found again within a few
@@ -51,7 +56,8 @@ from types import MappingProxyType
 import numpy as np
 import numpy.typing as npt
 
-from roomba_dsl.localize.profile import LocalizationParams, RobotProfile
+from roomba_dsl.localize.marks import stripe_log_likelihood
+from roomba_dsl.localize.profile import LocalizationParams, MarkParams, RobotProfile
 from roomba_dsl.localize.shape import (
     ReferenceBank,
     Resampled,
@@ -550,6 +556,9 @@ class Localizer:
     """(C,) crossroads by most arrivals, then map order (how a floor ranks them)."""
     sparse: SparseTables
     sparse_params: SparseParams
+    arrival_marks: IntArray
+    """(N,) the stripes each state arrives with (0: no mark)."""
+    mark_params: MarkParams
 
     @classmethod
     def build(
@@ -601,6 +610,8 @@ class Localizer:
             _by_arrivals=np.lexsort((np.arange(len(crossroads)), -arrival_counts)),
             sparse=SparseTables.build(src, prob),
             sparse_params=sparse_params or SparseParams(),
+            arrival_marks=np.array([map_.arrival_mark(n) for n in names], dtype=np.intp),
+            mark_params=profile.marks,
         )
 
     @property
@@ -746,15 +757,17 @@ class Localizer:
         action: Action | None,
         samples: npt.ArrayLike,
         rotation_rad: float | None = None,
+        stripes: int | None = None,
     ) -> Estimate:
         """One crossroad: predict with ``action`` (None: no prediction, the first
         segment) and the rotation measured there (None: not measured), then correct with
-        the segment's ``samples``."""
+        the segment's ``samples`` and the stripes read before the crossroad (None: not
+        read)."""
         rows = np.asarray(samples, dtype=float)
         xy = rows[:, 1:3] if rows.ndim == 2 and rows.shape[1] >= 3 else rows.reshape(-1, 2)
         belief = np.asarray(log_belief, dtype=float)[None]
         measured = self.measure_batch(xy[None])
-        return self.advance_batch(belief, (action,), measured, (rotation_rad,)).row(0)
+        return self.advance_batch(belief, (action,), measured, (rotation_rad,), (stripes,)).row(0)
 
     def advance_batch(
         self,
@@ -762,13 +775,37 @@ class Localizer:
         actions: Sequence[Action | None],
         measurements: Measurements,
         rotations_rad: Sequence[float | None] | None = None,
+        stripes: Sequence[int | None] | None = None,
     ) -> Estimates:
         """:meth:`update` of each row of ``(K, N)``: predict with its action (None: not
         at all) and its measured rotation (None, or no ``rotations_rad``: the transition
-        model alone), and correct with its measurement."""
+        model alone), and correct with its measurement and its stripe count (None, or
+        no ``stripes``: not read)."""
         return self.correct_batch(
-            self.priors_batch(log_beliefs, actions, rotations_rad=rotations_rad), measurements
+            self.priors_batch(log_beliefs, actions, rotations_rad=rotations_rad),
+            self.with_stripes(measurements, stripes),
         )
+
+    def reads_marks(self, stripes: Sequence[int | None] | None) -> bool:
+        """Whether ``stripes`` say anything here: a count was read, on a map with marks."""
+        return stripes is not None and any(k is not None for k in stripes) and self.has_marks
+
+    @property
+    def has_marks(self) -> bool:
+        return bool(self.arrival_marks.any())
+
+    def with_stripes(
+        self, measurements: Measurements, stripes: Sequence[int | None] | None
+    ) -> Measurements:
+        """``measurements`` with each row's stripe count as evidence (rows without one,
+        and every row on a map without marks, as they are)."""
+        if stripes is None or not self.reads_marks(stripes):
+            return measurements
+        log_lik = measurements.log_likelihood.copy()
+        for k, read in enumerate(stripes):
+            if read is not None:
+                log_lik[k] += stripe_log_likelihood(read, self.arrival_marks, self.mark_params)
+        return Measurements(log_lik, measurements.shape_costs_m, measurements.unmatched)
 
     def priors_batch(
         self,
@@ -809,6 +846,7 @@ class Localizer:
         action: Action | None,
         samples: npt.ArrayLike,
         edge_log_factor: EdgeLogFactor | None = None,
+        stripes: int | None = None,
     ) -> SparseEstimate:
         """:meth:`update` over the belief's support where that is close enough to the
         dense step, the dense step where not (:mod:`roomba_dsl.localize.sparse`)."""
@@ -816,7 +854,7 @@ class Localizer:
         xy = rows[:, 1:3] if rows.ndim == 2 and rows.shape[1] >= 3 else rows.reshape(-1, 2)
         segments = Resampled.of(xy[None, :, 0], xy[None, :, 1], self.bank.points)
         beliefs = SparseBeliefs.of((belief,))
-        return self.step_batch(beliefs, (action,), segments, edge_log_factor).row(0)
+        return self.step_batch(beliefs, (action,), segments, edge_log_factor, (stripes,)).row(0)
 
     def step_batch(
         self,
@@ -824,21 +862,28 @@ class Localizer:
         actions: Sequence[Action | None],
         segments: Resampled,
         edge_log_factor: EdgeLogFactor | None = None,
+        stripes: Sequence[int | None] | None = None,
     ) -> SparseEstimates:
         """:meth:`step` of K trials, each with its action (None: no prediction) and its
         resampled segment; row k is bit for bit what trial k gives alone.
 
         Args:
             edge_log_factor: called with the trial's row in this batch.
+            stripes: each trial's stripe count (None: not read). A trial that read one,
+                on a map with marks, steps dense: the sparse step has no mark term.
         """
         count = beliefs.count
         limit = self.sparse_params.max_support(self.size)
         sizes = beliefs.counts
-        if count == 1 and 0 < sizes[0] <= limit:  # one trial, sparse: the short way
+        marked = self.reads_marks(stripes)
+        if count == 1 and 0 < sizes[0] <= limit and not marked:  # one trial, sparse
             alone = self._sparse_alone(beliefs, actions[0], segments, edge_log_factor)
             if alone is not None:
                 return alone
         dense = (sizes == 0) | (sizes > limit)
+        if marked:
+            assert stripes is not None
+            dense |= np.array([k is not None for k in stripes])
         evidence, entropy = np.zeros(count), np.full(count, math.nan)
         unmatched, reset = np.zeros(count, dtype=bool), np.zeros(count, dtype=bool)
         parts: list[tuple[IntArray, SparseBeliefs]] = []
@@ -876,6 +921,7 @@ class Localizer:
                 segments.take(chunk),
                 _on_rows(edge_log_factor, chunk),
                 limit // self.sparse.dst.shape[2],
+                None if stripes is None else [stripes[r] for r in chunk.tolist()],
             )
             parts.append((chunk, settled))
             evidence[chunk] = estimates.log_evidence
@@ -935,12 +981,14 @@ class Localizer:
         segments: Resampled,
         edge_log_factor: EdgeLogFactor | None,
         limit: int,
+        stripes: Sequence[int | None] | None = None,
     ) -> tuple[SparseBeliefs, Estimates]:
         """The dense step (:meth:`advance_batch`'s numbers) of a few trials, each posterior
         handed back as a support where it fits (:func:`~roomba_dsl.localize.sparse.settle`)."""
         log_beliefs = beliefs.dense()
         priors = self.priors_batch(log_beliefs, actions, edge_log_factor)
-        estimates = self.correct_batch(priors, self.measure_resampled(segments))
+        measured = self.with_stripes(self.measure_resampled(segments), stripes)
+        estimates = self.correct_batch(priors, measured)
         kidnap = self.params.kidnap_p
         if limit <= 0:  # a map stepped dense throughout: nothing to hand back
             dense_rows = [SparseBelief.of_dense(row) for row in estimates.log_belief]

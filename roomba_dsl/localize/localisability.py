@@ -1,0 +1,404 @@
+"""The localisability check: how sure the filter can be on arriving at a crossroad.
+
+Stage: ahead of any run (``validate``, ``compile``). Input: a :class:`Map`, a robot
+profile and the crossroads to confirm; output: per crossroad, the distribution of the
+filter's p(at that crossroad) on arrival, the place it is most taken for, and for
+``--propose-marks`` the fewest tape marks that lift every crossroad over a threshold.
+Pure: no files, no printing.
+
+**What it simulates.** An arrival at crossroad ``c`` on directed path ``s`` is the end
+of a history of ``depth + 1`` segments (``s`` and the ``depth`` before it, drawn
+backwards at random over the map's ways in), filtered from a uniform belief with the
+filter's own model (:mod:`roomba_dsl.localize.bayes`):
+
+- predict through the map's exits for the action that meant the turn made, with the
+  kidnap mixture, weighted by the turn evidence of a rotation drawn from the
+  profile's rotation model (:class:`~roomba_dsl.localize.turns.RotationLikelihood`)
+  and renormalised per source, as :func:`~roomba_dsl.localize.bayes.with_turn_evidence`;
+- correct with the shape likelihood of a drive of ``s`` against every path (below),
+  and with the stripe count, drawn from the profile's mark sensing
+  (:mod:`roomba_dsl.localize.marks`), against every path's arrival mark.
+
+A uniform start ``depth`` segments back is the question "does the map itself tell this
+place apart within a few crossroads": what a robot put down anywhere, recovering after
+a kidnap, or re-confirming after a doubtful turn has to go on. A longer true history
+only helps, so the figure is the cautious one.
+
+**Shapes and their noise.** Reference shapes are compared with the filter's alignment
+(best proper rotation, scale clipped to the profile's band). A drive of ``u`` measured
+against ``v`` costs about ``sum_i sqrt(d_i^2 + e^2) - e`` more than against ``u`` itself,
+where ``d_i`` are the aligned reference points' distances and ``e`` the per-point
+spread of a true match (for a normal spread, ``E|d + n| - E|n|``): the profile's gate
+(the fitted 99th percentile of a true match's J, about three spreads) over three per
+point. So two shapes closer than the noise are called alike, not told apart by a
+difference of millimetres. The log-likelihood ratio is floored as the filter floors it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+import numpy.typing as npt
+
+from roomba_dsl.localize.bayes import ACTIONS, build_transitions
+from roomba_dsl.localize.marks import stripe_log_likelihood
+from roomba_dsl.localize.profile import MarkParams, RobotProfile
+from roomba_dsl.localize.shape import ReferenceBank, canonical_shapes, resample_batch
+from roomba_dsl.localize.sparse import SparseTables
+from roomba_dsl.localize.turns import ARRIVE_WINDOW_M, DEPART_WINDOW_M, RotationLikelihood
+from roomba_dsl.map.headings import window_heading_rad
+from roomba_dsl.map.model import Action, DirectedPath, Map
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.intp]
+
+DEPTH = 4
+"""Segments of history before the arrival ("within a few crossroads")."""
+SAMPLES = 24
+"""Simulated arrivals per crossroad (spread over its arriving paths)."""
+SPREADS_IN_GATE = 3.0
+"""The gate is the 99th percentile of a true match: about this many spreads."""
+CARRY_FRACTION = 0.1
+"""States holding less than this fraction of the uniform share have their mass spread
+uniformly by a prediction rather than carried along their exits (the kidnap mixture
+already puts more than that everywhere; as the sparse filter does with its floor)."""
+_ACTION_CODE = {action: a for a, action in enumerate(ACTIONS)}
+
+
+@dataclass(frozen=True, eq=False)
+class MarkSensing:
+    """How the filter reads tape marks, as a table over the readable counts."""
+
+    log_table: FloatArray
+    """``(M + 1, M + 1)``: ``log p(read k | true m)`` at ``[k, m]``."""
+
+    @classmethod
+    def of(cls, params: MarkParams) -> MarkSensing:
+        counts = np.arange(params.max_stripes + 1, dtype=np.intp)
+        rows = [stripe_log_likelihood(k, counts, params) for k in range(params.max_stripes + 1)]
+        return cls(np.stack(rows))
+
+    @property
+    def max_stripes(self) -> int:
+        return int(self.log_table.shape[0]) - 1
+
+
+@dataclass(frozen=True, eq=False)
+class LookalikeModel:
+    """The filter's model of one map, reduced to what the check simulates; build it
+    with :meth:`build`, change the marks with :meth:`with_marks`."""
+
+    the_map: Map
+    names: tuple[str, ...]
+    crossroads: tuple[str, ...]
+    destination: IntArray
+    """(N,) each state's arrival crossroad (index into ``crossroads``)."""
+    shape_of: IntArray
+    """(N,) each state's shape (index into ``shape_llr``)."""
+    shape_llr: FloatArray
+    """(U, U) expected ``log L(drive of u | v) - log L(drive of u | u)``."""
+    tables: SparseTables
+    """Forward exits per action (:class:`~roomba_dsl.localize.sparse.SparseTables`)."""
+    depart_rad: FloatArray
+    arrive_rad: FloatArray
+    nominal_rad: FloatArray
+    """(V,) the distinct nominal rotations of the map's turns (a grid has a few)."""
+    nominal_of: IntArray
+    """(A + 1, N, W) the nominal rotation of each exit in ``tables`` (index into
+    ``nominal_rad``)."""
+    rotation: RotationLikelihood
+    kidnap_p: float
+    marks: IntArray
+    """(N,) the stripe count each state arrives with (0: none)."""
+    sensing: MarkSensing
+
+    @classmethod
+    def build(cls, the_map: Map, profile: RobotProfile) -> LookalikeModel:
+        """The model of ``the_map`` (its marks included) under ``profile``."""
+        params = profile.localization
+        names = tuple(the_map.directed_paths)
+        marks = np.array([the_map.arrival_mark(n) for n in names], dtype=np.intp)
+        where = {name: i for i, name in enumerate(the_map.crossroads)}
+        paths = [the_map.directed_paths[n] for n in names]
+        shape_of, shapes = _distinct_shapes(the_map, names, params.resample_points)
+        transitions = build_transitions(the_map, names)
+        src = np.stack([transitions[a].src for a in ACTIONS])
+        prob = np.stack([transitions[a].prob for a in ACTIONS])
+        spread_m = params.gate_m / params.resample_points / SPREADS_IN_GATE
+        llr = -_noisy_costs(shapes, params.scale_min, params.scale_max, spread_m) / params.tau_m
+        tables = SparseTables.build(src, prob)
+        depart, arrive = _headings(paths, from_end=False), _headings(paths, from_end=True)
+        nominal = depart[tables.dst] - arrive[None, :, None]
+        nominal = np.round((nominal + math.pi) % (2 * math.pi) - math.pi, 9)
+        values, nominal_of = np.unique(nominal, return_inverse=True)
+        return cls(
+            the_map=the_map,
+            names=names,
+            crossroads=tuple(the_map.crossroads),
+            destination=np.array([where[p.destination] for p in paths], dtype=np.intp),
+            shape_of=shape_of,
+            shape_llr=np.maximum(llr, -params.gate_m / params.tau_m),
+            tables=tables,
+            depart_rad=depart,
+            arrive_rad=arrive,
+            nominal_rad=values,
+            nominal_of=nominal_of.reshape(nominal.shape).astype(np.intp),
+            rotation=RotationLikelihood.from_params(params),
+            kidnap_p=params.kidnap_p,
+            marks=marks,
+            sensing=MarkSensing.of(profile.marks),
+        )
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+    def with_marks(self, marks: IntArray) -> LookalikeModel:
+        """The same model with other arrival marks (what a proposal tries)."""
+        return replace(self, marks=marks)
+
+
+def _headings(paths: Sequence[DirectedPath], *, from_end: bool) -> FloatArray:
+    """The filter's nominal headings (:class:`~roomba_dsl.localize.turns.TurnGeometry`)."""
+    window = ARRIVE_WINDOW_M if from_end else DEPART_WINDOW_M
+    out = np.empty(len(paths))
+    for i, path in enumerate(paths):
+        if len(path.geometry) == 2:  # a straight line: its heading, without the windows' sums
+            (x0, y0), (x1, y1) = path.geometry
+            out[i] = math.atan2(y1 - y0, x1 - x0)
+        else:
+            out[i] = window_heading_rad(path, window, from_end=from_end)
+    return out
+
+
+def _distinct_shapes(
+    the_map: Map, names: tuple[str, ...], points: int
+) -> tuple[IntArray, FloatArray]:
+    """Each directed path's shape index and the ``(U, points, 2)`` canonical shapes.
+
+    Straight lines are one shape per length (to 0.1 µm, as the filter's bank dedupes),
+    found without resampling each: a grid's 40,000 paths have a few hundred shapes.
+    """
+    keys: dict[object, int] = {}
+    first: list[int] = []
+    shape_of = np.empty(len(names), dtype=np.intp)
+    for i, name in enumerate(names):
+        geometry = the_map.directed_paths[name].geometry
+        key: object = name
+        if len(geometry) == 2:
+            key = round(math.dist(*geometry), 7)
+        index = keys.setdefault(key, len(first))
+        if index == len(first):
+            first.append(i)
+        shape_of[i] = index
+    canon = np.empty((len(first), points, 2))
+    for i, at in enumerate(first):
+        line = np.array(the_map.directed_paths[names[at]].geometry, dtype=float)
+        canon[i] = canonical_shapes(resample_batch(line[None], points))[0]
+    bank = ReferenceBank.from_shapes(tuple(names[i] for i in first), canon, np.zeros(len(first)))
+    # The bank merges loops and bends that are one shape up to a rigid motion.
+    return bank.shape_of[shape_of], bank.shapes
+
+
+def _noisy_costs(
+    shapes: FloatArray, scale_min: float, scale_max: float, spread_m: float
+) -> FloatArray:
+    """``(U, U)``: the extra cost of measuring a drive of shape ``u`` against ``v``
+    (the module docstring), at the filter's alignment of ``u``'s reference onto ``v``."""
+    x, y = shapes[:, :, 0], shapes[:, :, 1]
+    energy = np.add.reduce(x * x + y * y, axis=1)
+    out = np.empty((shapes.shape[0], shapes.shape[0]))
+    for u in range(shapes.shape[0]):
+        zx, zy = x[u], y[u]
+        dot = x @ zx + y @ zy
+        cross = y @ zx - x @ zy
+        norm = np.hypot(dot, cross)
+        scale = np.clip(norm / max(energy[u], 1e-18), scale_min, scale_max)
+        factor = scale / np.maximum(norm, 1e-18)
+        c0, c1 = (dot * factor)[:, None], (cross * factor)[:, None]
+        dx = x - (c0 * zx - c1 * zy)
+        dy = y - (c0 * zy + c1 * zx)
+        distance = np.sqrt(dx * dx + dy * dy + spread_m * spread_m) - spread_m
+        out[u] = np.add.reduce(distance, axis=1)
+    return out
+
+
+# -- simulated arrivals ----------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Lookalike:
+    """A place the filter takes an arrival for: arriving on ``other`` instead of ``path``."""
+
+    path: str
+    other: str
+    other_crossroad: str
+
+
+@dataclass(frozen=True, slots=True)
+class Confidence:
+    """p(at ``crossroad``) over the simulated arrivals there."""
+
+    crossroad: str
+    p_at: tuple[float, ...]
+    """One per simulated arrival."""
+    lookalike: Lookalike | None
+    """The place most often holding the most belief elsewhere (None: nowhere does)."""
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.p_at))
+
+    @property
+    def low(self) -> float:
+        """The 10th percentile: one arrival in ten is at most this sure."""
+        return float(np.quantile(self.p_at, 0.1))
+
+    def share_below(self, threshold: float) -> float:
+        """The share of arrivals below ``threshold`` (the pilot then does not confirm)."""
+        return float(np.mean(np.array(self.p_at) < threshold))
+
+
+def arrival_confidence(
+    model: LookalikeModel,
+    crossroad: str,
+    *,
+    depth: int = DEPTH,
+    samples: int = SAMPLES,
+    seed: int = 0,
+) -> Confidence:
+    """Simulate ``samples`` arrivals at ``crossroad`` (module docstring).
+
+    Raises:
+        KeyError: ``crossroad`` is no crossroad of the map.
+    """
+    the_map = model.the_map
+    index = {name: i for i, name in enumerate(model.names)}
+    target = model.crossroads.index(crossroad)
+    arriving = [dp.name for dp in the_map.arriving(crossroad)]
+    rng = np.random.default_rng([seed, target])
+    histories = [_history(the_map, arriving[k % len(arriving)], depth, rng) for k in range(samples)]
+    states = np.array([[index[name] for name in h] for h in histories], dtype=np.intp)
+    p = _filter(model, states, rng)
+    at = model.destination == target
+    p_at = np.add.reduce(p[:, at], axis=1)
+    elsewhere = np.where(at[None, :], -1.0, p)
+    best = np.argmax(elsewhere, axis=1)
+    counted = Counter(
+        (histories[k][-1], int(best[k]))
+        for k in range(samples)
+        if elsewhere[k, best[k]] > 0.01 * (1.0 - p_at[k]) and p_at[k] < 0.999
+    )
+    lookalike = None
+    if counted:
+        (path, other), _ = counted.most_common(1)[0]
+        other_name = model.names[other]
+        lookalike = Lookalike(path, other_name, the_map.directed_paths[other_name].destination)
+    return Confidence(crossroad, tuple(float(v) for v in p_at), lookalike)
+
+
+def _history(the_map: Map, last: str, depth: int, rng: np.random.Generator) -> list[str]:
+    """``depth + 1`` directed paths ending with ``last``, drawn backwards uniformly over
+    the paths arriving where each one departs; a U-turn only where it is the one way in
+    (a robot turns back at dead ends, not on its way somewhere)."""
+    out = [last]
+    for _ in range(depth):
+        after = out[-1]
+        ways_in = the_map.arriving(the_map.directed_paths[after].origin)
+        onward = [dp for dp in ways_in if dp.name != the_map.reverse_of(after)] or ways_in
+        out.append(onward[int(rng.integers(len(onward)))].name)
+    out.reverse()
+    return out
+
+
+def _filter(model: LookalikeModel, states: IntArray, rng: np.random.Generator) -> FloatArray:
+    """``(B, N)`` beliefs after each row's history of true states, from uniform."""
+    count, steps = states.shape
+    n = model.size
+    belief = _correct(model, np.full((count, n), 1.0 / n), states[:, 0], rng)
+    for step in range(1, steps):
+        belief = _predict(model, belief, states[:, step - 1], states[:, step], rng)
+        belief = _correct(model, belief, states[:, step], rng)
+    return belief
+
+
+def _predict(
+    model: LookalikeModel,
+    belief: FloatArray,
+    came: IntArray,
+    went: IntArray,
+    rng: np.random.Generator,
+) -> FloatArray:
+    """Eq. 7 with the kidnap mixture and turn evidence, carried from where the belief
+    holds mass: each row's action is the one meant for the turn its truth made."""
+    count, n = belief.shape
+    the_map = model.the_map
+    codes = np.empty(count, dtype=np.intp)
+    for k in range(count):
+        turn = the_map.turn(model.names[int(came[k])], model.names[int(went[k])])
+        assert turn is not None  # a history follows the map's ways
+        codes[k] = _ACTION_CODE[Action.for_turn(turn)]
+    measured = model.depart_rad[went] - model.arrive_rad[came] + _rotation_noise(model, rng, count)
+    carry = belief > CARRY_FRACTION / n
+    rows, sources = np.nonzero(carry)
+    dst = model.tables.dst[codes[rows], sources]  # (E, W)
+    # p(measured | nominal) per row and distinct nominal rotation, then gathered.
+    fit = np.exp(model.rotation.log_likelihood(measured[:, None], model.nominal_rad[None, :]))
+    weight = model.tables.prob[codes[rows], sources]
+    weight *= fit[rows[:, None], model.nominal_of[codes[rows], sources]]
+    total = np.add.reduce(weight, axis=1, keepdims=True)
+    weight /= np.where(total > 0.0, total, 1.0)
+    weight *= (belief[rows, sources] * (1.0 - model.kidnap_p))[:, None]
+    flat = (rows[:, None] * n + dst).ravel()
+    sums = np.bincount(flat, weights=weight.ravel(), minlength=count * n)
+    carried: FloatArray = sums.astype(float).reshape(count, n)
+    rest = np.add.reduce(np.where(carry, 0.0, belief), axis=1) * (1.0 - model.kidnap_p)
+    carried += ((model.kidnap_p * np.add.reduce(belief, axis=1) + rest) / n)[:, None]
+    return carried
+
+
+def _rotation_noise(model: LookalikeModel, rng: np.random.Generator, count: int) -> FloatArray:
+    """Measured minus nominal rotation: the profile's normal core, or its uniform floor."""
+    core = rng.normal(0.0, model.rotation.spread_rad, count)
+    floor = rng.uniform(-math.pi, math.pi, count)
+    noise: FloatArray = np.where(rng.random(count) < model.rotation.floor, floor, core)
+    return noise
+
+
+def _correct(
+    model: LookalikeModel, belief: FloatArray, true: IntArray, rng: np.random.Generator
+) -> FloatArray:
+    """Eq. 8-9: each row times the likelihood of a drive of its true state."""
+    # Per shape first (a grid has a few hundred), then gathered to the states.
+    posterior = np.exp(model.shape_llr[model.shape_of[true]]).take(model.shape_of, axis=1)
+    sensing = model.sensing
+    if model.marks.any():  # else every state reads alike: no evidence
+        read = np.exp(sensing.log_table[:, model.marks[true]])  # (M + 1, B)
+        cumulative = np.cumsum(read / np.add.reduce(read, axis=0), axis=0)
+        drawn = np.add.reduce(cumulative < rng.random(true.shape[0]), axis=0)
+        observed = np.minimum(drawn, sensing.max_stripes)
+        posterior *= np.exp(sensing.log_table[observed]).take(model.marks, axis=1)
+    posterior *= belief
+    posterior /= np.add.reduce(posterior, axis=1, keepdims=True)
+    return posterior
+
+
+# -- the check ------------------------------------------------------------------------
+
+
+def check(
+    model: LookalikeModel,
+    crossroads: Iterable[str],
+    *,
+    depth: int = DEPTH,
+    samples: int = SAMPLES,
+) -> tuple[Confidence, ...]:
+    """The arrival confidence of each of ``crossroads`` (each once, in the given order)."""
+    return tuple(
+        arrival_confidence(model, c, depth=depth, samples=samples)
+        for c in dict.fromkeys(crossroads)
+    )
