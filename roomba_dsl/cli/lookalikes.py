@@ -17,7 +17,7 @@ from roomba_dsl.localize.localisability import LookalikeModel, check
 from roomba_dsl.localize.profile import RobotProfile
 from roomba_dsl.map.locate import crossroad_spans
 from roomba_dsl.map.model import Map
-from roomba_dsl.mission.model import Plan
+from roomba_dsl.mission.model import GoTask, Plan
 
 
 def arrival_threshold() -> float:
@@ -33,9 +33,9 @@ def station_targets(the_map: Map) -> tuple[str, ...]:
 def mission_targets(plan: Plan) -> tuple[str, ...]:
     """The crossroads a mission must confirm: each `go`'s via points and goal."""
     out: dict[str, None] = {}
-    for step in plan.steps:
-        if step.goal is not None:
-            out.update(dict.fromkeys((*step.goal.via, step.goal.crossroad)))
+    for task in plan.tasks:
+        if isinstance(task, GoTask):
+            out.update(dict.fromkeys((*task.goal.via, task.goal.crossroad)))
     return tuple(out)
 
 

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from roomba_dsl.cli.args import OUTPUT_FILE
 from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
-from roomba_dsl.errors import DiagnosticsError
+from roomba_dsl.errors import Diagnostic, DiagnosticsError
 from roomba_dsl.mission.model import (
     DriveTask,
     Event,
@@ -31,6 +31,7 @@ from roomba_dsl.mission.model import (
 )
 
 if TYPE_CHECKING:
+    from roomba_dsl.cli.inputs import CompiledMission
     from roomba_dsl.execute.legs import Outlook
     from roomba_dsl.map.model import Map
 
@@ -74,6 +75,12 @@ def register(top: Any, groups: dict[str, Any]) -> None:
         help="compute the closed-loop outlook (a policy per `go`) even on a large map, "
         f"where it is skipped by default (over {OUTLOOK_WORK:,} directed paths x goals)",
     )
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="report crossroads the robot may not confirm on arrival (W501) as errors",
+    )
+    p.add_argument("--profile", metavar="FILE", help="robot profile YAML (default Roomba 521)")
     p.set_defaults(handler=_compile)
 
 
@@ -92,7 +99,15 @@ def _compile(args: argparse.Namespace) -> int:
             raise
         print(diagnostics_json(exc.diagnostics))
         return exc.exit_code
-    plan, warnings = compiled.plan, compiled.warnings
+    plan = compiled.plan
+    lookalikes = _lookalikes(compiled, args)
+    warnings = (*compiled.warnings, *lookalikes)
+    if args.strict and lookalikes:
+        if args.json:
+            print(diagnostics_json(warnings))
+        else:
+            print_diagnostics(warnings)
+        return 1
     if args.plot:
         from roomba_dsl.viz.plan_plot import plot_plan
 
@@ -133,6 +148,24 @@ def _compile(args: argparse.Namespace) -> int:
     elif skipped:
         print(f"closed loop: {skipped}")
     return 0
+
+
+def _lookalikes(compiled: CompiledMission, args: argparse.Namespace) -> list[Diagnostic]:
+    """W501 for the crossroads the mission must confirm (errors with ``--strict``)."""
+    from roomba_dsl.cli.lookalikes import lookalike_diagnostics, mission_targets
+    from roomba_dsl.fileio import read_input_bytes
+    from roomba_dsl.localize.profile import load_profile
+    from roomba_dsl.map.yamlio import MAX_BYTES
+
+    data = read_input_bytes(compiled.map_file, "map file", limit=MAX_BYTES + 1)
+    return lookalike_diagnostics(
+        compiled.map_file,
+        data,
+        compiled.the_map,
+        load_profile(args.profile),
+        mission_targets(compiled.plan),
+        strict=args.strict,
+    )
 
 
 def _outlook_skipped(plan: Plan, the_map: Map, *, forced: bool) -> str | None:

@@ -58,7 +58,7 @@ IntArray = npt.NDArray[np.intp]
 
 DEPTH = 4
 """Segments of history before the arrival ("within a few crossroads")."""
-SAMPLES = 24
+SAMPLES = 16
 """Simulated arrivals per crossroad (spread over its arriving paths)."""
 SPREADS_IN_GATE = 3.0
 """The gate is the 99th percentile of a true match: about this many spreads."""
@@ -163,14 +163,13 @@ class LookalikeModel:
 
 
 def _headings(paths: Sequence[DirectedPath], *, from_end: bool) -> FloatArray:
-    """The filter's nominal headings (:class:`~roomba_dsl.localize.turns.TurnGeometry`)."""
+    """The filter's nominal headings (:class:`~roomba_dsl.localize.turns.TurnGeometry`):
+    a straight line's own, other lines' over the measuring windows."""
     window = ARRIVE_WINDOW_M if from_end else DEPART_WINDOW_M
-    out = np.empty(len(paths))
+    ends = np.array([(*p.geometry[0], *p.geometry[-1]) for p in paths], dtype=float)
+    out: FloatArray = np.arctan2(ends[:, 3] - ends[:, 1], ends[:, 2] - ends[:, 0])
     for i, path in enumerate(paths):
-        if len(path.geometry) == 2:  # a straight line: its heading, without the windows' sums
-            (x0, y0), (x1, y1) = path.geometry
-            out[i] = math.atan2(y1 - y0, x1 - x0)
-        else:
+        if len(path.geometry) != 2:
             out[i] = window_heading_rad(path, window, from_end=from_end)
     return out
 
@@ -183,25 +182,20 @@ def _distinct_shapes(
     Straight lines are one shape per length (to 0.1 µm, as the filter's bank dedupes),
     found without resampling each: a grid's 40,000 paths have a few hundred shapes.
     """
-    keys: dict[object, int] = {}
-    first: list[int] = []
-    shape_of = np.empty(len(names), dtype=np.intp)
-    for i, name in enumerate(names):
-        geometry = the_map.directed_paths[name].geometry
-        key: object = name
-        if len(geometry) == 2:
-            key = round(math.dist(*geometry), 7)
-        index = keys.setdefault(key, len(first))
-        if index == len(first):
-            first.append(i)
-        shape_of[i] = index
-    canon = np.empty((len(first), points, 2))
-    for i, at in enumerate(first):
-        line = np.array(the_map.directed_paths[names[at]].geometry, dtype=float)
+    paths = [the_map.directed_paths[n] for n in names]
+    ends = np.array([(*p.geometry[0], *p.geometry[-1]) for p in paths], dtype=float)
+    straight = np.array([len(p.geometry) == 2 for p in paths])
+    length = np.round(np.hypot(ends[:, 2] - ends[:, 0], ends[:, 3] - ends[:, 1]), 7)
+    # A key per path: its length for a straight line, its own index (< 0) otherwise.
+    key = np.where(straight, length, -1.0 - np.arange(len(paths)))
+    _, first, shape_of = np.unique(key, return_index=True, return_inverse=True)
+    canon = np.empty((first.shape[0], points, 2))
+    for i, at in enumerate(first.tolist()):
+        line = np.array(paths[at].geometry, dtype=float)
         canon[i] = canonical_shapes(resample_batch(line[None], points))[0]
     bank = ReferenceBank.from_shapes(tuple(names[i] for i in first), canon, np.zeros(len(first)))
     # The bank merges loops and bends that are one shape up to a rigid motion.
-    return bank.shape_of[shape_of], bank.shapes
+    return bank.shape_of[shape_of.reshape(-1)], bank.shapes
 
 
 def _noisy_costs(
