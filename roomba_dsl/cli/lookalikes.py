@@ -10,33 +10,43 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import replace
 
-from roomba_dsl.errors import Diagnostic, Severity
+from roomba_dsl.errors import Diagnostic, Severity, Span
 from roomba_dsl.execute.pilot import PilotConfig
-from roomba_dsl.localize.lint import lookalike_warnings, proposal_yaml, propose_marks
-from roomba_dsl.localize.localisability import LookalikeModel, check
+from roomba_dsl.localize.lint import Need, lookalike_warnings, proposal_yaml, propose_marks
+from roomba_dsl.localize.localisability import DEPTH, SAMPLES, LookalikeModel
 from roomba_dsl.localize.profile import RobotProfile
 from roomba_dsl.map.locate import crossroad_spans
 from roomba_dsl.map.model import Map
 from roomba_dsl.mission.model import GoTask, Plan
 
 
-def arrival_threshold() -> float:
-    """What the pilot needs to confirm an arrival (:class:`PilotConfig`)."""
-    return PilotConfig().arrive_confidence
+def station_needs(the_map: Map) -> tuple[Need, ...]:
+    """Every station's crossroad, confirmed at the pilot's arrival threshold."""
+    arrive = PilotConfig().arrive_confidence
+    return tuple(Need(c, arrive) for c in dict.fromkeys(the_map.stations.values()))
 
 
-def station_targets(the_map: Map) -> tuple[str, ...]:
-    """The crossroads of the map's stations, in the map's order."""
-    return tuple(dict.fromkeys(the_map.stations.values()))
-
-
-def mission_targets(plan: Plan) -> tuple[str, ...]:
-    """The crossroads a mission must confirm: each `go`'s via points and goal."""
+def mission_needs(plan: Plan) -> tuple[Need, ...]:
+    """What a mission needs: each `go`'s via points and goal confirmed on arrival, and,
+    with `start unknown`, a robot put down anywhere sure enough to act."""
+    config = PilotConfig()
     out: dict[str, None] = {}
     for task in plan.tasks:
         if isinstance(task, GoTask):
             out.update(dict.fromkeys((*task.goal.via, task.goal.crossroad)))
-    return tuple(out)
+    needs = [Need(c, config.arrive_confidence) for c in out]
+    if plan.localize_first:
+        needs.append(Need(None, config.confidence))
+    return tuple(needs)
+
+
+def mission_span(plan: Plan) -> Span | None:
+    """Where a W502 points: the mission's first task."""
+    for task in plan.tasks:
+        span = getattr(task, "span", None)
+        if isinstance(span, Span):
+            return span
+    return None
 
 
 def lookalike_diagnostics(
@@ -44,20 +54,22 @@ def lookalike_diagnostics(
     data: bytes,
     the_map: Map,
     profile: RobotProfile,
-    targets: Sequence[str],
+    needs: Sequence[Need],
     *,
     strict: bool = False,
+    anywhere_span: Span | None = None,
 ) -> list[Diagnostic]:
-    """W501 for each of ``targets`` the robot may not confirm on arrival, at its line
-    in the map file ``file`` (whose bytes are ``data``); errors when ``strict``."""
-    if not targets:
+    """W501 (W502) for each need the map may not meet, at its crossroad's line in the
+    map file ``file`` (whose bytes are ``data``); errors when ``strict``."""
+    if not needs:
         return []
     model = LookalikeModel.build(the_map, profile)
-    results = check(model, targets)
-    spans = crossroad_spans(file, data, [r.crossroad for r in results])
+    results = [(need, need.evaluate(model, DEPTH, SAMPLES)) for need in needs]
+    named = [n.crossroad for n in needs if n.crossroad is not None]
+    spans = crossroad_spans(file, data, named)
     stations = {crossroad: name for name, crossroad in the_map.stations.items()}
     found = lookalike_warnings(
-        results, arrival_threshold(), spans, the_map.arrival_mark, stations=stations
+        results, spans, the_map.arrival_mark, stations=stations, anywhere_span=anywhere_span
     )
     return strictly(found) if strict else found
 
@@ -67,15 +79,17 @@ def strictly(diagnostics: Iterable[Diagnostic]) -> list[Diagnostic]:
     return [replace(d, severity=Severity.ERROR) for d in diagnostics]
 
 
-def proposed_marks_text(the_map: Map, profile: RobotProfile, targets: Sequence[str]) -> str:
-    """`--propose-marks`: the marks as YAML to paste into the map, with a summary."""
+def proposed_marks_text(the_map: Map, profile: RobotProfile, needs: Sequence[Need]) -> str:
+    """`--propose-marks`: the marks as YAML to paste into the map, with what they give."""
     model = LookalikeModel.build(the_map, profile)
-    threshold = arrival_threshold()
-    proposal = propose_marks(model, targets, threshold, profile.marks)
+    proposal = propose_marks(model, needs, profile.marks)
     positions = {name: c.position for name, c in the_map.crossroads.items()}
     text = proposal_yaml(proposal, positions)
-    short = [r for r in proposal.results if r.mean < threshold]
-    if short:
-        names = ", ".join(f"{r.crossroad} ({r.mean:.2f})" for r in short)
-        text += f"# still below {threshold:g} on arrival: {names}\n"
+    for need, before, after in zip(needs, proposal.before, proposal.after, strict=True):
+        where = need.crossroad or "the crossroad reached, put down anywhere"
+        short = "" if need.met(after) else f"; still below {need.threshold:g}"
+        text += (
+            f"# p(at {where}) on arrival: {before.mean:.2f} -> {after.mean:.2f}, one in ten "
+            f"{before.low:.2f} -> {after.low:.2f}{short}\n"
+        )
     return text

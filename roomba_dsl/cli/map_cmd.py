@@ -127,21 +127,23 @@ def _validate_one(file: str, args: argparse.Namespace) -> tuple[list[Diagnostic]
     # numpy, the filter and the mission compiler only once there is a map to check.
     from roomba_dsl.cli.lookalikes import (
         lookalike_diagnostics,
+        mission_needs,
+        mission_span,
         proposed_marks_text,
-        station_targets,
+        station_needs,
     )
 
-    targets = _mission_targets(args.mission, file) if args.mission else station_targets(the_map)
-    diags = lookalike_diagnostics(file, data, the_map, profile, targets, strict=args.strict)
-    proposal = proposed_marks_text(the_map, profile, targets) if args.propose_marks else None
+    needs, span = station_needs(the_map), None
+    if args.mission:
+        from roomba_dsl.cli.inputs import compile_mission_file
+
+        plan = compile_mission_file(args.mission, file).plan
+        needs, span = mission_needs(plan), mission_span(plan)
+    diags = lookalike_diagnostics(
+        file, data, the_map, profile, needs, strict=args.strict, anywhere_span=span
+    )
+    proposal = proposed_marks_text(the_map, profile, needs) if args.propose_marks else None
     return diags, proposal
-
-
-def _mission_targets(mission: str, map_file: str) -> tuple[str, ...]:
-    from roomba_dsl.cli.inputs import compile_mission_file
-    from roomba_dsl.cli.lookalikes import mission_targets
-
-    return mission_targets(compile_mission_file(mission, map_file).plan)
 
 
 _SCHEMAS = {

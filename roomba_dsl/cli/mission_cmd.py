@@ -152,7 +152,7 @@ def _compile(args: argparse.Namespace) -> int:
 
 def _lookalikes(compiled: CompiledMission, args: argparse.Namespace) -> list[Diagnostic]:
     """W501 for the crossroads the mission must confirm (errors with ``--strict``)."""
-    from roomba_dsl.cli.lookalikes import lookalike_diagnostics, mission_targets
+    from roomba_dsl.cli.lookalikes import lookalike_diagnostics, mission_needs, mission_span
     from roomba_dsl.fileio import read_input_bytes
     from roomba_dsl.localize.profile import load_profile
     from roomba_dsl.map.yamlio import MAX_BYTES
@@ -163,8 +163,9 @@ def _lookalikes(compiled: CompiledMission, args: argparse.Namespace) -> list[Dia
         data,
         compiled.the_map,
         load_profile(args.profile),
-        mission_targets(compiled.plan),
+        mission_needs(compiled.plan),
         strict=args.strict,
+        anywhere_span=mission_span(compiled.plan),
     )
 
 

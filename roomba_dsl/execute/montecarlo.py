@@ -6,21 +6,22 @@ numbers; that, not the arithmetic, is what a crossroad costs. Here the trials st
 running advance together, one crossroad per step:
 
 1. **drive**: the trials are grouped by the directed path they are driving; each draws
-   its noise from its own generator (:func:`roomba_dsl.sim.noise.draw_noise`), then
+   its noise from its own generator (:func:`roomba_dsl.sim.noise.draw_noise`) and, on a
+   map with marks, the stripes it reads (:func:`roomba_dsl.sim.stripes.read_stripes`), then
    :func:`roomba_dsl.sim.noise.drive_courses` drives the whole group at once;
 2. **filter**: each group's segments are resampled at once (:class:`Resampled`), all
    trials' are matched at once (:meth:`Localizer.measure_resampled`), then
    :meth:`Localizer.advance_batch` predicts every trial with its own action and
-   corrects it;
+   corrects it (with its stripe count, where one was read);
 3. **decide**: per trial, :func:`roomba_dsl.execute.step.crossroad`, the one crossroad
    step every driver takes (the pilot decides, the trip records it);
 4. **turn**: per trial, :meth:`TurnModel.draw` from its own generator.
 
 Only steps 1 and 2 are batched. Trial ``i`` draws from
 ``np.random.default_rng(seeds[i])`` in the order the TopologicalRobot does (start, then
-per crossroad the segment's noise and the turn), and every batched operation works
-along a trial's row, giving bit for bit what the trial gives alone; so trial ``i`` has
-the same :class:`RunResult` as ``DryRun.trial(seeds[i])`` (tests/test_montecarlo.py
+per crossroad the segment's noise, the stripes it reads and the turn), and every batched
+operation works along a trial's row, giving bit for bit what the trial gives alone; so
+trial ``i`` has the same :class:`RunResult` as ``DryRun.trial(seeds[i])`` (tests/test_montecarlo.py
 checks it). The trials run in a rolling pool of slots: when one ends, its slot takes
 the next seed, so the batch stays full until the last trials. Results keep no
 per-crossroad reports, as the sequential Monte Carlo did not.
@@ -59,6 +60,7 @@ from roomba_dsl.sim.noise import (
     draw_noise,
     drive_courses,
 )
+from roomba_dsl.sim.stripes import read_stripes
 from roomba_dsl.sim.topological import TurnModel, odometry_drift_m
 
 DEFAULT_SLOTS = 2048
@@ -212,11 +214,16 @@ def _drive_and_filter(
     running: list[_Trial] = []
     parts: list[Resampled] = []
     rotations: list[float | None] = []
+    stripes: list[int | None] | None = [] if sim.the_map.arrival_marks else None
+    marks = sim.profile.marks
     for path, members in groups.items():
         course = course_for(paths[path].geometry, sim.profile, sim.noise)
         draws = NoiseDraws.empty(course, len(members))
+        mark = sim.the_map.arrival_mark(path)
         for row, trial in enumerate(members):
             draw_noise(draws, row, course, trial.rng, sim.noise)
+            if stripes is not None:  # the mark is read after the noise, as TopologicalRobot
+                stripes.append(read_stripes(mark, marks, trial.rng))
         at = np.array([trial.slot for trial in members])
         drives = drive_courses(course, table.tracks_at(at), draws, sim.profile, sim.noise)
         table.move(at, drives.tracks)
@@ -226,7 +233,9 @@ def _drive_and_filter(
     rows = np.array([trial.slot for trial in running])
     actions = [trial.trip.last_action for trial in running]
     measured = localizer.measure_resampled(Resampled.concatenate(parts))
-    estimates = localizer.advance_batch(table.log_belief[rows], actions, measured, rotations)
+    estimates = localizer.advance_batch(
+        table.log_belief[rows], actions, measured, rotations, stripes
+    )
     table.log_belief[rows] = estimates.log_belief
     state_i, p_state, crossroad_i, p_crossroad = localizer.best_batch(estimates.log_belief)
     names, crossroads = localizer.names, localizer.crossroads

@@ -1,11 +1,12 @@
 """Lookalike places as diagnostics, and the tape marks that would tell them apart.
 
 Stage: after the localisability check (:mod:`roomba_dsl.localize.localisability`).
-Input: the check's confidences, the pilot's arrival threshold, the spans of the
-crossroads in the map file; output: warnings W501, and the fewest marks (greedy) that
-lift every crossroad asked about over the threshold. Pure.
+Input: what the map must give (:class:`Need`: a crossroad's arrivals, or anywhere, at
+the pilot's threshold), the check's confidences, the spans of the crossroads in the map
+file; output: warnings, and the fewest marks (greedy) that meet every need. Pure.
 
     W501 a crossroad the robot may not be able to confirm on arrival
+    W502 a robot put down anywhere (``start unknown``) may not find where it is
 """
 
 from __future__ import annotations
@@ -21,23 +22,27 @@ from roomba_dsl.localize.localisability import (
     SAMPLES,
     Confidence,
     LookalikeModel,
+    anywhere_confidence,
     arrival_confidence,
 )
 from roomba_dsl.localize.profile import MarkParams
 
 LOOKALIKE = "W501"
+ANYWHERE = "W502"
 
 
 def lookalike_warnings(
-    results: Iterable[Confidence],
-    threshold: float,
+    results: Iterable[tuple[Need, Confidence]],
     spans: Mapping[str, Span],
     marks: Callable[[str], int],
     *,
     stations: Mapping[str, str] | None = None,
+    anywhere_span: Span | None = None,
+    depth: int = DEPTH,
 ) -> list[Diagnostic]:
-    """A W501 for each crossroad whose expected confidence on arrival is below
-    ``threshold``, at its span, naming the place it looks like and what would help.
+    """A warning for each need whose expected confidence is below its threshold: W501
+    at the crossroad's span, W502 (anywhere) at ``anywhere_span``; each names the place
+    it looks like and what would help.
 
     Args:
         marks: the stripes seen arriving on a directed path (``Map.arrival_mark``).
@@ -45,27 +50,38 @@ def lookalike_warnings(
     """
     names = stations or {}
     out = []
-    for result in results:
-        if result.mean >= threshold:
+    for need, result in results:
+        if need.met(result):
             continue
-        place = result.crossroad
-        if place in names:
-            place = f"{place} (station {names[place]})"
         like = ""
         if result.lookalike is not None:
             other = result.lookalike
             like = (
-                f"; arriving on {other.path} it looks like arriving at "
+                f"; arriving at {other.crossroad} on {other.path} looks like arriving at "
                 f"{other.other_crossroad} on {other.other}"
             )
+        sure = f"{result.mean:.2f}, one arrival in ten {result.low:.2f}"
+        if result.crossroad is None:
+            message = (
+                f"put down with its position unknown, the robot may not find where it is: "
+                f"expected p(at the crossroad reached) after {depth + 1} segments {sure}, "
+                f"below the {need.threshold:g} it acts on{like}"
+            )
+            hint = (
+                "lay tape marks where places look alike (`validate --mission MISSION "
+                "--propose-marks` says where), or start the mission with `start on`"
+            )
+            out.append(Diagnostic(ANYWHERE, message, anywhere_span, hint, Severity.WARNING))
+            continue
+        place = result.crossroad
+        if place in names:
+            place = f"{place} (station {names[place]})"
         message = (
             f"the robot may not confirm it is at {place}: expected p(at {result.crossroad}) "
-            f"on arrival {result.mean:.2f}, one arrival in ten {result.low:.2f}, below the "
-            f"{threshold:g} it needs{like}"
+            f"on arrival {sure}, below the {need.threshold:g} it needs{like}"
         )
-        hint = _hint(result, marks)
         span = spans.get(result.crossroad)
-        out.append(Diagnostic(LOOKALIKE, message, span, hint, Severity.WARNING))
+        out.append(Diagnostic(LOOKALIKE, message, span, _hint(result, marks), Severity.WARNING))
     return out
 
 
@@ -84,96 +100,116 @@ def _hint(result: Confidence, marks: Callable[[str], int]) -> str:
 
 
 @dataclass(frozen=True, slots=True)
+class Need:
+    """What a map must give: arrivals at ``crossroad`` (None: anywhere, a robot put
+    down with its position unknown) sure to at least ``threshold``."""
+
+    crossroad: str | None
+    threshold: float
+
+    def met(self, result: Confidence) -> bool:
+        """The arrivals are ``threshold`` sure on average, and nine in ten at least that
+        sure (the pilot confirms or acts at once; the tenth drives on and looks again)."""
+        return min(result.mean, result.low) >= self.threshold
+
+    def evaluate(self, model: LookalikeModel, depth: int, samples: int) -> Confidence:
+        if self.crossroad is None:
+            return anywhere_confidence(model, depth=depth)
+        return arrival_confidence(model, self.crossroad, depth=depth, samples=samples)
+
+
+@dataclass(frozen=True, slots=True)
 class ProposedMark:
     """A crossroad mark to lay: ``stripes`` before ``crossroad`` on every line into it."""
 
     crossroad: str
     stripes: int
-    before: float
-    """The expected confidence on arriving there before the marks proposed so far."""
-    after: float
-    """... and once they are all laid."""
 
 
 @dataclass(frozen=True, slots=True)
 class Proposal:
-    """The marks to lay, in the order chosen, and the confidences they give."""
+    """The marks to lay, in the order chosen, and the confidences before and after."""
 
     marks: tuple[ProposedMark, ...]
-    results: tuple[Confidence, ...]
-    """Every crossroad asked about, with the marks laid."""
+    before: tuple[Confidence, ...]
+    """Each need, without the marks."""
+    after: tuple[Confidence, ...]
+    """... and with them."""
     complete: bool
-    """Every crossroad asked about reaches the threshold."""
+    """Every need is met."""
 
 
 def propose_marks(
     model: LookalikeModel,
-    crossroads: Sequence[str],
-    threshold: float,
+    needs: Sequence[Need],
     params: MarkParams,
     *,
     depth: int = DEPTH,
     samples: int = SAMPLES,
 ) -> Proposal:
-    """The fewest crossroad marks (greedy) that make each of ``crossroads`` confirmable.
+    """The fewest crossroad marks (greedy) that meet every need.
 
-    Each round marks the least sure crossroad below ``threshold`` (or, once it is
-    marked, the place it is taken for) with the count that raises the sum of the
-    confidences, each counted up to the threshold, the most; counts the map's lines
-    into it have no room for (the profile's mark layout) are not tried.
+    Each round takes the least sure need still short of its threshold and marks its
+    crossroad or, once that is tried, the places its lookalike names; of the counts the
+    lines into that crossroad have room for (the profile's mark layout), the one that
+    raises the sum of the confidences (mean and tenth percentile, each counted up to its
+    need's threshold) the most (ties:
+    the count least like the marks already there, which a miscount or a scuff cannot
+    turn into another). A place that raises nothing is left unmarked.
     """
-    targets = tuple(dict.fromkeys(crossroads))
 
-    def confidences(trial: LookalikeModel) -> dict[str, Confidence]:
-        return {c: arrival_confidence(trial, c, depth=depth, samples=samples) for c in targets}
+    def evaluate(trial: LookalikeModel) -> tuple[Confidence, ...]:
+        return tuple(need.evaluate(trial, depth, samples) for need in needs)
 
-    def score(found: Mapping[str, Confidence]) -> float:
-        return sum(min(r.mean, threshold) for r in found.values())
+    def score(found: Sequence[Confidence]) -> float:
+        pairs = zip(found, needs, strict=True)
+        return sum(min(r.low, n.threshold) + min(r.mean, n.threshold) for r, n in pairs)
 
-    first = current = confidences(model)
-    chosen: list[tuple[str, int]] = []
+    first = current = evaluate(model)
+    chosen: list[ProposedMark] = []
     tried: set[str] = set()
-    while True:
-        failing = sorted((r for r in current.values() if r.mean < threshold), key=lambda r: r.mean)
-        place = _next_place(model, failing, tried)
-        if place is None:
-            break
+    while (place := _next_place(current, needs, tried)) is not None:
         tried.add(place)
-        best: tuple[float, int, LookalikeModel, dict[str, Confidence]] | None = None
+        best: tuple[tuple[float, float], int, LookalikeModel, tuple[Confidence, ...]] | None
+        best = None
         for stripes in _counts_with_room(model, place, params):
             trial = model.with_marks(_marked(model, place, stripes))
-            found = confidences(trial)
-            if best is None or score(found) > best[0]:
-                best = (score(found), stripes, trial, found)
-        if best is None or best[0] <= score(current):
+            found = evaluate(trial)
+            rank = (round(score(found), 2), _distinctness(model, stripes))
+            if best is None or rank > best[0]:
+                best = (rank, stripes, trial, found)
+        if best is None or best[0][0] <= round(score(current), 2):
             continue
         _, stripes, model, current = best
-        chosen.append((place, stripes))
-    marks = tuple(
-        ProposedMark(
-            place,
-            stripes,
-            first[place].mean if place in first else float("nan"),
-            current[place].mean if place in current else float("nan"),
-        )
-        for place, stripes in chosen
-    )
-    complete = all(r.mean >= threshold for r in current.values())
-    return Proposal(marks, tuple(current.values()), complete)
+        chosen.append(ProposedMark(place, stripes))
+    complete = all(n.met(r) for r, n in zip(current, needs, strict=True))
+    return Proposal(tuple(chosen), first, current, complete)
 
 
 def _next_place(
-    model: LookalikeModel, failing: Sequence[Confidence], tried: set[str]
+    results: Sequence[Confidence], needs: Sequence[Need], tried: set[str]
 ) -> str | None:
-    """The least sure crossroad not yet tried, else the lookalike of one."""
-    for result in failing:
-        if result.crossroad not in tried:
-            return result.crossroad
-    for result in failing:
-        other = result.lookalike.other_crossroad if result.lookalike else None
-        if other is not None and other not in tried:
-            return other
+    """The crossroad to try marking next: the least sure need's own, else a place its
+    lookalike names; None when every need is met or nothing is left to try."""
+    pairs = zip(results, needs, strict=True)
+    short = sorted((r for r, n in pairs if not n.met(r)), key=lambda r: (r.low, r.mean))
+    for result in short:
+        places = [result.crossroad]
+        if result.lookalike is not None:
+            places += [result.lookalike.crossroad, result.lookalike.other_crossroad]
+        for place in places:
+            if place is not None and place not in tried:
+                return place
     return None
+
+
+def _distinctness(model: LookalikeModel, stripes: int) -> float:
+    """How unlike a reading of ``stripes`` is to the readings of the marks on the map
+    (no mark included): the least log-likelihood ratio a true reading has over them."""
+    table = model.sensing.log_table  # [read, true]
+    present = np.unique(np.append(model.marks, 0))
+    reads = np.exp(table[:, stripes])
+    return min(float(reads @ (table[:, stripes] - table[:, m])) for m in present.tolist())
 
 
 def _counts_with_room(model: LookalikeModel, crossroad: str, params: MarkParams) -> list[int]:
@@ -210,8 +246,5 @@ def proposal_yaml(proposal: Proposal, positions: Mapping[str, tuple[float, float
     lines = ["# keep the other keys a crossroad has (description, reliability)", "crossroads:"]
     for mark in proposal.marks:
         x, y = positions[mark.crossroad]
-        lines.append(
-            f"  {mark.crossroad}: {{x: {x:g}, y: {y:g}, mark: {mark.stripes}}}"
-            f"  # p(at {mark.crossroad}) on arrival {mark.before:.2f} -> {mark.after:.2f}"
-        )
+        lines.append(f"  {mark.crossroad}: {{x: {x:g}, y: {y:g}, mark: {mark.stripes}}}")
     return "\n".join(lines) + "\n"

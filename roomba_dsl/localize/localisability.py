@@ -229,15 +229,17 @@ class Lookalike:
     """A place the filter takes an arrival for: arriving on ``other`` instead of ``path``."""
 
     path: str
+    crossroad: str
     other: str
     other_crossroad: str
 
 
 @dataclass(frozen=True, slots=True)
 class Confidence:
-    """p(at ``crossroad``) over the simulated arrivals there."""
+    """p(at the true crossroad) over simulated arrivals at ``crossroad`` (None: at
+    crossroads drawn over the whole map, a robot put down anywhere)."""
 
-    crossroad: str
+    crossroad: str | None
     p_at: tuple[float, ...]
     """One per simulated arrival."""
     lookalike: Lookalike | None
@@ -265,34 +267,68 @@ def arrival_confidence(
     samples: int = SAMPLES,
     seed: int = 0,
 ) -> Confidence:
-    """Simulate ``samples`` arrivals at ``crossroad`` (module docstring).
+    """Simulate ``samples`` arrivals at ``crossroad``, spread over the paths into it
+    (module docstring).
 
     Raises:
         KeyError: ``crossroad`` is no crossroad of the map.
     """
+    target = model.crossroads.index(crossroad)
+    arriving = [dp.name for dp in model.the_map.arriving(crossroad)]
+    rng = np.random.default_rng([seed, target])
+    last = [arriving[k % len(arriving)] for k in range(samples)]
+    p_at, lookalike = _arrivals(model, last, depth, rng)
+    return Confidence(crossroad, p_at, lookalike)
+
+
+ANYWHERE_SAMPLES = 64
+"""Arrivals drawn over the whole map for :func:`anywhere_confidence`."""
+
+
+def anywhere_confidence(
+    model: LookalikeModel,
+    *,
+    depth: int = DEPTH,
+    samples: int = ANYWHERE_SAMPLES,
+    seed: int = 0,
+) -> Confidence:
+    """Simulate ``samples`` arrivals on directed paths drawn uniformly over the map: how
+    sure a robot put down anywhere is of where it is after ``depth + 1`` segments (what
+    a ``start unknown`` mission must be before it can head for its goal)."""
+    rng = np.random.default_rng([seed, len(model.crossroads)])
+    drawn = rng.integers(model.size, size=samples)
+    p_at, lookalike = _arrivals(model, [model.names[i] for i in drawn.tolist()], depth, rng)
+    return Confidence(None, p_at, lookalike)
+
+
+def _arrivals(
+    model: LookalikeModel, last: Sequence[str], depth: int, rng: np.random.Generator
+) -> tuple[tuple[float, ...], Lookalike | None]:
+    """p(at the true crossroad) after a history ending with each of ``last``, and the
+    lookalike most often the likeliest elsewhere when the arrival is not sure."""
     the_map = model.the_map
     index = {name: i for i, name in enumerate(model.names)}
-    target = model.crossroads.index(crossroad)
-    arriving = [dp.name for dp in the_map.arriving(crossroad)]
-    rng = np.random.default_rng([seed, target])
-    histories = [_history(the_map, arriving[k % len(arriving)], depth, rng) for k in range(samples)]
+    histories = [_history(the_map, name, depth, rng) for name in last]
     states = np.array([[index[name] for name in h] for h in histories], dtype=np.intp)
     p = _filter(model, states, rng)
-    at = model.destination == target
-    p_at = np.add.reduce(p[:, at], axis=1)
-    elsewhere = np.where(at[None, :], -1.0, p)
+    at = model.destination[None, :] == model.destination[states[:, -1]][:, None]
+    p_at = np.add.reduce(np.where(at, p, 0.0), axis=1)
+    elsewhere = np.where(at, -1.0, p)
     best = np.argmax(elsewhere, axis=1)
-    counted = Counter(
-        (histories[k][-1], int(best[k]))
-        for k in range(samples)
-        if elsewhere[k, best[k]] > 0.01 * (1.0 - p_at[k]) and p_at[k] < 0.999
-    )
+    rows = np.arange(len(last))
+    unsure = (elsewhere[rows, best] > 0.01 * (1.0 - p_at)) & (p_at < 0.999)
+    counted = Counter((last[k], int(best[k])) for k in np.flatnonzero(unsure).tolist())
     lookalike = None
     if counted:
         (path, other), _ = counted.most_common(1)[0]
-        other_name = model.names[other]
-        lookalike = Lookalike(path, other_name, the_map.directed_paths[other_name].destination)
-    return Confidence(crossroad, tuple(float(v) for v in p_at), lookalike)
+        name = model.names[other]
+        lookalike = Lookalike(
+            path,
+            the_map.directed_paths[path].destination,
+            name,
+            the_map.directed_paths[name].destination,
+        )
+    return tuple(float(v) for v in p_at), lookalike
 
 
 def _history(the_map: Map, last: str, depth: int, rng: np.random.Generator) -> list[str]:
