@@ -36,8 +36,9 @@ def _imported_by(*argv: str) -> set[str]:
     return set(json.loads(done.stdout.splitlines()[-1]))
 
 
-def test_validate_imports_no_numpy_lark_or_jsonschema() -> None:
-    assert _imported_by("validate", str(MAPS / "warehouse.yaml")) <= {"jsonschema"}
+def test_validate_imports_no_lark_or_networkx_and_numpy_only_for_a_valid_map() -> None:
+    # numpy for the localisability check of a map that loaded; never the mission parser.
+    assert _imported_by("validate", str(MAPS / "warehouse.yaml")) <= {"jsonschema", "numpy"}
     # jsonschema (through jsonschema-rs's absence, or a broken map's messages) only then:
     broken = DATA / "maps" / "invalid" / "M201-unknown-crossroad.yaml"
     assert _imported_by("validate", str(broken)) == {"jsonschema"}

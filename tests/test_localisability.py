@@ -1,0 +1,183 @@
+"""The localisability check: lookalike places warned about where the filter cannot tell
+them apart, marks proposed that fix it, and the filter's use of the stripes it reads."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from roomba_dsl.cli import main
+from roomba_dsl.localize.bayes import Localizer
+from roomba_dsl.localize.lint import Need, propose_marks
+from roomba_dsl.localize.localisability import LookalikeModel, arrival_confidence
+from roomba_dsl.localize.marks import stripe_log_likelihood
+from roomba_dsl.localize.profile import load_profile
+from roomba_dsl.map.load import load_map
+from roomba_dsl.map.locate import crossroad_spans
+from roomba_dsl.map.yamlio import load_yaml
+from tests.conftest import DATA, MAPS, ROOT, assert_expected_diagnostics
+
+CASES = DATA / "maps" / "lookalikes"
+PROFILE = load_profile()
+MISSIONS = ROOT / "examples" / "missions"
+
+
+def _validate_json(*argv: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, list[dict]]:
+    code = main(["validate", "--json", *argv])
+    return code, json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("path", sorted(CASES.glob("*.yaml")), ids=lambda p: p.stem)
+def test_each_case_warns_where_its_expected_file_says(
+    path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from roomba_dsl.errors import Diagnostic, Severity, Span
+
+    code, found = _validate_json(str(path), capsys=capsys)
+    assert code == 0  # warnings only
+    diagnostics = [
+        Diagnostic(d["code"], d["message"], Span(d["file"], d["line"], d["column"])) for d in found
+    ]
+    assert all(d["severity"] == Severity.WARNING.value for d in found)
+    assert_expected_diagnostics(diagnostics, path.with_suffix(".expected"))
+
+
+@pytest.mark.parametrize("path", sorted(MAPS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_only_the_lookalike_map_of_the_shipped_maps_warns(
+    path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, found = _validate_json(str(path), capsys=capsys)
+    assert code == 0
+    expected = ["W501"] if path.stem == "lookalike" else []
+    assert [d["code"] for d in found] == expected
+
+
+def test_the_warning_names_the_lookalike_and_a_mark_count(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    _, (warning,) = _validate_json(str(MAPS / "lookalike.yaml"), capsys=capsys)
+    assert "looks like arriving at F on f1" in warning["message"]
+    assert "mark: 1" in warning["hint"] and "path d longer" in warning["hint"]
+    line = (MAPS / "lookalike.yaml").read_text().splitlines()[warning["line"] - 1]
+    assert line[warning["column"] - 1 :].startswith("D:")
+
+
+def test_strict_turns_the_warning_into_an_error(capsys: pytest.CaptureFixture[str]) -> None:
+    code, (found,) = _validate_json("--strict", str(MAPS / "lookalike.yaml"), capsys=capsys)
+    assert code == 1 and found["severity"] == "error" and found["code"] == "W501"
+    assert main(["validate", "--strict", str(MAPS / "lookalike-marked.yaml")]) == 0
+
+
+def test_pasting_the_proposed_marks_silences_the_check(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mission = MISSIONS / "lookalike-dock.mission"
+    argv = ["--mission", str(mission), "--propose-marks", str(MAPS / "lookalike.yaml")]
+    assert main(["validate", *argv]) == 0
+    out = capsys.readouterr().out
+    proposed = dict(re.findall(r"^  (\w+): \{x: [-\d.]+, y: [-\d.]+, mark: (\d)\}$", out, re.M))
+    assert proposed  # the unknown start needs the dock and one half of the loop marked
+    text = (MAPS / "lookalike.yaml").read_text()
+    for crossroad, count in proposed.items():
+        text = re.sub(
+            rf"^(  {crossroad}: \{{x: [^,]+, y: [^}}]+)\}}",
+            rf"\1, mark: {count}}}",
+            text,
+            flags=re.M,
+        )
+    (tmp_path / "marked.yaml").write_text(text)
+    shutil.copy(mission, tmp_path / "m.mission")
+    marked = ["--mission", str(tmp_path / "m.mission"), str(tmp_path / "marked.yaml")]
+    code, found = _validate_json(*marked, capsys=capsys)
+    assert (code, found) == (0, [])
+
+
+def test_compile_warns_for_the_goal_and_the_unknown_start(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    mission = str(MISSIONS / "lookalike-dock.mission")
+    assert main(["compile", mission]) == 0
+    err = capsys.readouterr().err
+    assert "warning[W501]" in err and "warning[W502]" in err
+    assert "lookalike-dock.mission:5:1" in err  # W502 at the mission's first task
+    assert main(["compile", "--strict", "--json", mission]) == 1
+    codes = [d["code"] for d in json.loads(capsys.readouterr().out)]
+    assert codes == ["W501", "W502"]
+    assert main(["compile", "--strict", str(MISSIONS / "lookalike-dock-marked.mission")]) == 0
+
+
+def test_a_mark_at_the_station_lifts_its_confidence() -> None:
+    the_map = load_map(str(MAPS / "lookalike.yaml"))
+    model = LookalikeModel.build(the_map, PROFILE)
+    before = arrival_confidence(model, "D", samples=32)
+    assert before.mean < 0.6  # the map is the same turned half round: D or F
+    assert before.lookalike is not None and before.lookalike.other_crossroad == "F"
+    proposal = propose_marks(model, [Need("D", 0.95)], PROFILE.marks)
+    assert [m.crossroad for m in proposal.marks] == ["D"] and proposal.complete
+    (after,) = proposal.after
+    assert after.mean >= 0.95
+
+
+def test_crossroad_spans_match_the_exact_located_pass() -> None:
+    for path in [*MAPS.glob("*.yaml"), *CASES.glob("*.yaml")]:
+        data = path.read_bytes()
+        names = list(load_map(str(path)).crossroads)
+        located, _ = load_yaml(str(path), data)
+        assert located is not None
+        exact = {n: located.span(("crossroads", n), key=True) for n in names}
+        spans = crossroad_spans(str(path), data, names)
+        assert {n: (s.line, s.column) for n, s in spans.items()} == {
+            n: (s.line, s.column) for n, s in exact.items()
+        }
+
+
+def test_crossroad_spans_of_a_flow_layout_come_from_the_yaml_reader() -> None:
+    data = b"version: 1\ncrossroads: {A: {x: 0, y: 0},\n  B: {x: 2, y: 0}}\n"
+    spans = crossroad_spans("m.yaml", data, ["B"])
+    assert (spans["B"].line, spans["B"].column) == (3, 3)
+
+
+# -- the filter's stripe evidence --------------------------------------------------------
+
+
+def _segment(the_map_path: Path, name: str) -> np.ndarray:
+    geometry = np.array(load_map(str(the_map_path)).directed_paths[name].geometry)
+    t = np.arange(len(geometry), dtype=float)
+    return np.column_stack([t, geometry, np.zeros(len(geometry))])
+
+
+@pytest.mark.parametrize("stripes", [0, 1, 3])
+def test_stripes_change_nothing_on_a_map_without_marks(stripes: int) -> None:
+    localizer = Localizer.build(load_map(str(MAPS / "paper.yaml")), PROFILE)
+    samples = _segment(MAPS / "paper.yaml", "a1")
+    start = localizer.uniform()
+    read = localizer.update(start, None, samples, None, stripes)
+    assert np.array_equal(read.log_belief, localizer.update(start, None, samples).log_belief)
+
+
+@pytest.mark.parametrize("stripes", [0, 1, 2, 4])
+def test_the_stripe_count_multiplies_the_belief_by_its_likelihood(stripes: int) -> None:
+    the_map = load_map(str(MAPS / "lookalike-marked.yaml"))
+    localizer = Localizer.build(the_map, PROFILE)
+    samples = _segment(MAPS / "lookalike-marked.yaml", "d1")
+    plain = localizer.update(localizer.uniform(), None, samples).log_belief
+    read = localizer.update(localizer.uniform(), None, samples, None, stripes).log_belief
+    marks = np.array([the_map.arrival_mark(n) for n in localizer.names])
+    expected = plain + stripe_log_likelihood(stripes, marks, PROFILE.marks)
+    expected -= np.logaddexp.reduce(expected)
+    np.testing.assert_allclose(read, expected, atol=1e-12)
+
+
+def test_the_sparse_step_reads_stripes_as_the_dense_update() -> None:
+    the_map = load_map(str(MAPS / "lookalike-marked.yaml"))
+    localizer = Localizer.build(the_map, PROFILE)
+    samples = _segment(MAPS / "lookalike-marked.yaml", "d1")
+    dense = localizer.update(localizer.uniform(), None, samples, None, 2)
+    sparse = localizer.step(localizer.initial_sparse(), None, samples, stripes=2)
+    np.testing.assert_array_equal(sparse.belief.dense(), dense.log_belief)
+    assert localizer.top(sparse.belief)[0][0] == "d1"
