@@ -114,6 +114,12 @@ def build_transitions(map_: Map, names: tuple[str, ...]) -> Mapping[Action, Tran
     )
 
 
+def transition_arrays(map_: Map, names: tuple[str, ...]) -> tuple[IntArray, FloatArray]:
+    """The reverse tables of every action stacked: ``(A, N, W)`` sources and
+    probabilities, in :data:`ACTIONS` order (what :func:`build_transitions` splits)."""
+    return _transition_tables(map_, names)
+
+
 def _transition_tables(map_: Map, names: tuple[str, ...]) -> tuple[IntArray, FloatArray]:
     """``(A, N, W)`` source indices and probabilities of every action's reverse table.
 

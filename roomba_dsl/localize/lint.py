@@ -77,8 +77,9 @@ def lookalike_warnings(
         if place in names:
             place = f"{place} (station {names[place]})"
         message = (
-            f"the robot may not confirm it is at {place}: expected p(at {result.crossroad}) "
-            f"on arrival {sure}, below the {need.threshold:g} it needs{like}"
+            f"the robot may not confirm it is at {place}: arriving with the {depth + 1} "
+            f"segments before as all it knows, expected p(at {result.crossroad}) {sure}, "
+            f"below the {need.threshold:g} it needs{like}"
         )
         span = spans.get(result.crossroad)
         out.append(Diagnostic(LOOKALIKE, message, span, _hint(result, marks), Severity.WARNING))

@@ -38,13 +38,14 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from types import MappingProxyType
 
 import numpy as np
 import numpy.typing as npt
 
-from roomba_dsl.localize.bayes import ACTIONS, build_transitions
+from roomba_dsl.localize.bayes import ACTIONS, transition_arrays
 from roomba_dsl.localize.marks import stripe_log_likelihood
 from roomba_dsl.localize.profile import MarkParams, RobotProfile
 from roomba_dsl.localize.shape import ReferenceBank, canonical_shapes, resample_batch
@@ -94,6 +95,8 @@ class LookalikeModel:
 
     the_map: Map
     names: tuple[str, ...]
+    index: Mapping[str, int]
+    """State of each directed path."""
     crossroads: tuple[str, ...]
     destination: IntArray
     """(N,) each state's arrival crossroad (index into ``crossroads``)."""
@@ -125,9 +128,7 @@ class LookalikeModel:
         where = {name: i for i, name in enumerate(the_map.crossroads)}
         paths = [the_map.directed_paths[n] for n in names]
         shape_of, shapes = _distinct_shapes(the_map, names, params.resample_points)
-        transitions = build_transitions(the_map, names)
-        src = np.stack([transitions[a].src for a in ACTIONS])
-        prob = np.stack([transitions[a].prob for a in ACTIONS])
+        src, prob = transition_arrays(the_map, names)
         spread_m = params.gate_m / params.resample_points / SPREADS_IN_GATE
         llr = -_noisy_costs(shapes, params.scale_min, params.scale_max, spread_m) / params.tau_m
         tables = SparseTables.build(src, prob)
@@ -138,6 +139,7 @@ class LookalikeModel:
         return cls(
             the_map=the_map,
             names=names,
+            index=MappingProxyType({name: i for i, name in enumerate(names)}),
             crossroads=tuple(the_map.crossroads),
             destination=np.array([where[p.destination] for p in paths], dtype=np.intp),
             shape_of=shape_of,
@@ -306,8 +308,7 @@ def _arrivals(
 ) -> tuple[tuple[float, ...], Lookalike | None]:
     """p(at the true crossroad) after a history ending with each of ``last``, and the
     lookalike most often the likeliest elsewhere when the arrival is not sure."""
-    the_map = model.the_map
-    index = {name: i for i, name in enumerate(model.names)}
+    the_map, index = model.the_map, model.index
     histories = [_history(the_map, name, depth, rng) for name in last]
     states = np.array([[index[name] for name in h] for h in histories], dtype=np.intp)
     p = _filter(model, states, rng)
@@ -373,20 +374,27 @@ def _predict(
         assert turn is not None  # a history follows the map's ways
         codes[k] = _ACTION_CODE[Action.for_turn(turn)]
     measured = model.depart_rad[went] - model.arrive_rad[came] + _rotation_noise(model, rng, count)
-    carry = belief > CARRY_FRACTION / n
-    rows, sources = np.nonzero(carry)
-    dst = model.tables.dst[codes[rows], sources]  # (E, W)
+    flat_belief = belief.reshape(-1)
+    carried_at = np.flatnonzero(flat_belief > CARRY_FRACTION / n)  # row * n + state
+    rows, sources = np.divmod(carried_at, n)
+    entry = codes[rows] * n + sources  # into the tables' (A + 1) * N rows
+    width = model.tables.dst.shape[2]
+    dst = model.tables.dst.reshape(-1, width).take(entry, axis=0)  # (E, W)
     # p(measured | nominal) per row and distinct nominal rotation, then gathered.
     fit = np.exp(model.rotation.log_likelihood(measured[:, None], model.nominal_rad[None, :]))
-    weight = model.tables.prob[codes[rows], sources]
-    weight *= fit[rows[:, None], model.nominal_of[codes[rows], sources]]
+    nominal = model.nominal_of.reshape(-1, width).take(entry, axis=0)
+    nominal += (rows * fit.shape[1])[:, None]
+    weight = model.tables.prob.reshape(-1, width).take(entry, axis=0)
+    weight *= fit.reshape(-1).take(nominal)
     total = np.add.reduce(weight, axis=1, keepdims=True)
-    weight /= np.where(total > 0.0, total, 1.0)
-    weight *= (belief[rows, sources] * (1.0 - model.kidnap_p))[:, None]
-    flat = (rows[:, None] * n + dst).ravel()
-    sums = np.bincount(flat, weights=weight.ravel(), minlength=count * n)
-    carried: FloatArray = sums.astype(float).reshape(count, n)
-    rest = np.add.reduce(np.where(carry, 0.0, belief), axis=1) * (1.0 - model.kidnap_p)
+    np.maximum(total, 1e-300, out=total)  # a source with no exit keeps no mass to share
+    share = flat_belief.take(carried_at) * (1.0 - model.kidnap_p)
+    weight *= (share / total[:, 0])[:, None]
+    dst += (rows * n)[:, None]
+    sums = np.bincount(dst.reshape(-1), weights=weight.reshape(-1), minlength=count * n)
+    carried: FloatArray = sums.reshape(count, n).astype(np.float64, copy=False)
+    moved = np.bincount(rows, weights=share, minlength=count)
+    rest = np.add.reduce(belief, axis=1) * (1.0 - model.kidnap_p) - moved
     carried += ((model.kidnap_p * np.add.reduce(belief, axis=1) + rest) / n)[:, None]
     return carried
 

@@ -1,0 +1,319 @@
+"""Figure: the localisability check and the tape marks it proposes (issue 13).
+
+For each scenario: the check's warnings without marks, the marks
+``validate --propose-marks`` proposes (and its time), then the closed loop over
+``--trials`` dry-run trials (lock step, seeds 0..N-1) without and with the marks:
+success, ``wrong_place`` and the outcomes. Beside them, the confidence the check
+predicts on arriving at each crossroad the mission must confirm, against what the filter
+really had there in ``--measure`` sequential trials (every arrival at that crossroad,
+p(at it) from the executor's report): on the project's noise model, and on the second
+odometry world (sim/foreign_floor.py, with its own, worse mark reading).
+
+Scenarios: the issue's map (maps/lookalike.yaml: the dock D at the end of a 2.0 m
+straight spur, a second 2.0 m straight spur elsewhere) with
+examples/missions/lookalike-dock.mission (``start unknown``, ``go to dock``); the
+generated 30x30 grid (``roomba-dsl map generate --grid 30x30``, seed 0, and
+``--seeds`` more) with a mission from ``e0_0h2`` to its four stations in turn.
+
+Then the check's cost on the 100x100 grid: CPU seconds of loading the map (all
+``validate`` did before) and of the check (the model, the stations' simulated arrivals,
+the spans), medians of ``--runs``, and the whole command's wall and CPU time.
+
+Targets (issue 13): >= 99.5 % success and 0 wrong_place with the marks, a warning (not
+silence) without them; the check under 1 s more for ``validate`` on the 100x100 grid.
+
+    .venv/bin/python benchmarks/bench_marks.py [--trials 1000] [--measure 200] [--runs 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from roomba_dsl.cli.lookalikes import mission_needs
+from roomba_dsl.execute.dryrun import DryRun
+from roomba_dsl.execute.executor import execute
+from roomba_dsl.execute.robot import Segment, SegmentEnd
+from roomba_dsl.localize.lint import Need, Proposal, lookalike_warnings, propose_marks
+from roomba_dsl.localize.localisability import DEPTH, SAMPLES, LookalikeModel
+from roomba_dsl.localize.odometry import Pose
+from roomba_dsl.localize.profile import RobotProfile, load_profile
+from roomba_dsl.map.generate import generate_grid
+from roomba_dsl.map.load import load_map_bytes, map_from_document
+from roomba_dsl.map.model import Action, Map, Turn
+from roomba_dsl.map.yamlio import load_yaml
+from roomba_dsl.mission.compile import compile_mission
+from roomba_dsl.sim.foreign_floor import ForeignFloor
+from roomba_dsl.sim.noise import Track
+from roomba_dsl.sim.topological import TurnModel
+
+ROOT = Path(__file__).resolve().parent.parent
+PROFILE = load_profile()
+CLI = [sys.executable, "-m", "roomba_dsl"]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    document: dict[str, Any]
+    """The map as values, to lay the proposed marks into."""
+    mission: str
+    """The mission's text (without its map line)."""
+
+
+def lookalike_scenario(_seed: int) -> Scenario:
+    data = (ROOT / "maps" / "lookalike.yaml").read_bytes()
+    located, _ = load_yaml("maps/lookalike.yaml", data)
+    assert located is not None
+    text = (ROOT / "examples" / "missions" / "lookalike-dock.mission").read_text()
+    mission = "".join(line + "\n" for line in text.splitlines() if not line.startswith("map "))
+    return Scenario("lookalike (issue 13)", dict(located.value), mission)
+
+
+def grid_scenario(seed: int) -> Scenario:
+    document = generate_grid(30, 30, seed=seed)
+    stations = "".join(f"go to {s}\n" for s in ("workstation1", "charger", "workstation2"))
+    mission = f"start on e0_0h2\n{stations}go to store\n"
+    return Scenario(f"grid 30x30 seed {seed}", document, mission)
+
+
+def with_marks(document: dict[str, Any], proposal: Proposal) -> dict[str, Any]:
+    crossroads = {name: dict(value) for name, value in document["crossroads"].items()}
+    for mark in proposal.marks:
+        crossroads[mark.crossroad]["mark"] = mark.stripes
+    return {**document, "crossroads": crossroads}
+
+
+# -- the closed loop on the second odometry world ----------------------------------------
+
+
+class FloorRobot:
+    """The topological robot's turns on :class:`ForeignFloor`'s odometry and mark reading."""
+
+    def __init__(self, the_map: Map, start: str, rng: np.random.Generator) -> None:
+        self._map, self._rng, self._floor = the_map, rng, ForeignFloor()
+        self._turns = TurnModel(the_map)
+        self._next, self._arrived = start, ""
+        self._track = Track(pose=Pose(0.0, 0.0, 0.0))
+        self._turn: Turn | None = None
+
+    def drive_to_crossroad(self) -> Segment:
+        geometry = self._map.directed_paths[self._next].geometry
+        samples, self._track = self._floor.drive(geometry, self._track, self._rng, PROFILE)
+        self._arrived = self._next
+        stripes = None
+        if self._map.arrival_marks:
+            mark = self._map.arrival_mark(self._arrived)
+            stripes = self._floor.read_stripes(mark, self._rng, PROFILE)
+        turn, self._turn = self._turn, None
+        return Segment(
+            samples, SegmentEnd.CROSSROAD, true_path=self._arrived, true_turn=turn, stripes=stripes
+        )
+
+    def perform(self, action: Action) -> None:
+        chosen = self._turns.draw(self._arrived, action, self._rng)
+        self._next, self._turn = chosen.depart_on.name, chosen.turn
+
+    def wait(self, seconds: float) -> None:
+        del seconds
+
+    def stop(self) -> None:
+        return None
+
+
+def measured_arrivals(
+    dry: DryRun, targets: Sequence[str], trials: int, *, foreign: bool
+) -> tuple[dict[str, list[float]], dict[str, int]]:
+    """p(at c) the filter had at every true arrival at each target ``c`` (0 when ``c``
+    was not among its two likeliest crossroads), and the outcomes of the trials."""
+    seen: dict[str, list[float]] = {c: [] for c in targets}
+    outcomes: dict[str, int] = {}
+    for seed in range(trials):
+        if foreign:
+            rng = np.random.default_rng(seed)
+            robot = FloorRobot(dry.the_map, dry.true_start(rng), rng)
+            result = execute(
+                dry.legs,
+                dry.the_map,
+                robot,
+                dry.localizer,
+                dry.replan,
+                start=dry.plan.start,
+                config=dry.config,
+            )
+        else:
+            result = dry.trial(seed)
+        label = result.outcome.value
+        if result.legs_reached is not None and not all(result.legs_reached):
+            label = "wrong_place"
+        outcomes[label] = outcomes.get(label, 0) + 1
+        for report in result.reports:
+            assert report.true_path is not None
+            here = dry.the_map.directed_paths[report.true_path].destination
+            if here in seen:
+                seen[here].append(dict(report.top_crossroads).get(here, 0.0))
+    return seen, outcomes
+
+
+# -- one scenario ------------------------------------------------------------------------
+
+
+def cpu_s(work: Callable[[], object]) -> tuple[float, Any]:
+    started = time.process_time()
+    out = work()
+    return time.process_time() - started, out
+
+
+def report(scenario: Scenario, trials: int, measure: int) -> bool:
+    bare = map_from_document(scenario.document)
+    plan = compile_mission(scenario.mission, bare)
+    needs = mission_needs(plan)
+    check_s, model_and_results = cpu_s(lambda: _check(bare, needs))
+    model, results = model_and_results
+    warnings = lookalike_warnings(zip(needs, results, strict=True), {}, bare.arrival_mark)
+    propose_s, proposal = cpu_s(lambda: propose_marks(model, needs, PROFILE.marks))
+    marked = map_from_document(with_marks(scenario.document, proposal))
+    print(f"\n== {scenario.name}: {scenario.mission.strip().replace(chr(10), '; ')}")
+    print(
+        f"  check: {len(warnings)} warning(s) {sorted({w.code for w in warnings})} "
+        f"in {check_s:.2f} s CPU; proposed {len(proposal.marks)} mark(s) "
+        + ", ".join(f"{m.crossroad}: {m.stripes}" for m in proposal.marks)
+        + f" in {propose_s:.2f} s CPU"
+        + ("" if proposal.complete else " (needs still short)")
+    )
+    ok = bool(warnings)
+    for label, the_map in (("without marks", bare), ("with the marks", marked)):
+        dry = DryRun.prepare(compile_mission(scenario.mission, the_map), the_map, PROFILE)
+        summary, _ = dry.trials(trials, 0)
+        wrong = summary.outcomes.get("wrong_place", 0)
+        print(
+            f"  {label:15s} {summary.trials} trials: success {summary.success_rate:.1%} "
+            f"(95% CI {summary.ci95[0]:.1%}..{summary.ci95[1]:.1%}), wrong_place {wrong}, "
+            f"mean crossroads {summary.mean_crossroads:.1f}, outcomes {summary.outcomes}"
+        )
+        if the_map is marked:
+            ok = ok and summary.success_rate >= 0.995 and wrong == 0
+        _compare(dry, needs, measure)
+    return ok
+
+
+def _check(the_map: Map, needs: Sequence[Need]) -> tuple[LookalikeModel, list[Any]]:
+    model = LookalikeModel.build(the_map, PROFILE)
+    return model, [need.evaluate(model, DEPTH, SAMPLES) for need in needs]
+
+
+def _compare(dry: DryRun, needs: Sequence[Need], trials: int) -> None:
+    """The check's prediction beside the filter's p(at c) on arrival, on both worlds."""
+    targets = [n.crossroad for n in needs if n.crossroad is not None]
+    if not targets or trials == 0:
+        return
+    model = LookalikeModel.build(dry.the_map, PROFILE)
+    predicted = {c: Need(c, 0.0).evaluate(model, DEPTH, 64) for c in targets}
+    for world in ("noise", "foreign"):
+        seen, outcomes = measured_arrivals(dry, targets, trials, foreign=world == "foreign")
+        parts = []
+        for c in targets:
+            values = np.array(seen[c])
+            sure = np.mean(values >= 0.95) if values.size else 0.0
+            got = f"{np.mean(values):.2f} ({sure:.0%} >= 0.95, n={values.size})"
+            parts.append(
+                f"{c} predicted {predicted[c].mean:.2f}, measured {got if values.size else '-'}"
+            )
+        print(f"    {world:7s} {trials} trials {outcomes}: " + "; ".join(parts))
+
+
+# -- the check's cost on the 100x100 grid ------------------------------------------------
+
+
+def speed(runs: int) -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, "grid100.yaml")
+        command = [*CLI, "map", "generate", "--grid", "100x100", "--out", path]
+        subprocess.run(command, check=True, capture_output=True)
+        data = Path(path).read_bytes()
+        load, check, wall, cpu = [], [], [], []
+        for _ in range(runs):
+            load_s, loaded = cpu_s(lambda: load_map_bytes(path, data, PROFILE.marks.layout))
+            check_s, _ = cpu_s(lambda m=loaded: _cli_check(path, data, m, PROFILE))
+            load.append(load_s)
+            check.append(check_s)
+            before = os.times()
+            started = time.perf_counter()
+            subprocess.run([*CLI, "validate", path], capture_output=True, check=False)
+            wall.append(time.perf_counter() - started)
+            after = os.times()
+            cpu.append(
+                after.children_user
+                - before.children_user
+                + after.children_system
+                - before.children_system
+            )
+    print(f"\n== the check's cost, 100x100 grid ({runs} runs, medians, ranges in brackets)")
+    print(f"  load and check the map (validate before): {_med(load)} CPU")
+    print(f"  the localisability check added:           {_med(check)} CPU")
+    print(f"  `roomba-dsl validate grid100.yaml`:        {_med(wall)} wall, {_med(cpu)} CPU")
+    print(f"  ({_load_average()})")
+
+
+def _cli_check(path: str, data: bytes, the_map: Map, profile: RobotProfile) -> object:
+    import numpy  # noqa: F401  (what validate now imports: counted in its CPU time above)
+
+    from roomba_dsl.cli.lookalikes import lookalike_diagnostics, station_needs
+
+    return lookalike_diagnostics(path, data, the_map, profile, station_needs(the_map))
+
+
+def _med(values: list[float]) -> str:
+    return f"{statistics.median(values):.2f} s ({min(values):.2f}-{max(values):.2f})"
+
+
+def _load_average() -> str:
+    try:
+        one, five, _ = os.getloadavg()
+    except OSError:
+        return "load average unknown"
+    return f"load average {one:.1f} / {five:.1f}"
+
+
+SCENARIOS: dict[str, Callable[[int], Scenario]] = {
+    "lookalike": lookalike_scenario,
+    "grid30": grid_scenario,
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=1000, help="dry-run trials per run")
+    parser.add_argument("--measure", type=int, default=200, help="trials for the comparison")
+    parser.add_argument("--seeds", type=int, default=2, help="more 30x30 grids (seeds 1..)")
+    parser.add_argument("--runs", type=int, default=3, help="runs of the speed figure")
+    parser.add_argument("--scenario", choices=[*SCENARIOS, "all"], default="all")
+    args = parser.parse_args(argv)
+    print(f"command: {' '.join([Path(sys.argv[0]).name, *(argv or sys.argv[1:])])}")
+    ok = True
+    chosen = SCENARIOS if args.scenario == "all" else {args.scenario: SCENARIOS[args.scenario]}
+    for name, make in chosen.items():
+        seeds = range(1 + args.seeds) if name == "grid30" else range(1)
+        for seed in seeds:
+            trials = args.trials if seed == 0 else max(1, args.trials // 5)
+            measure = args.measure if seed == 0 else args.measure // 4
+            ok = report(make(seed), trials, measure) and ok
+    if args.runs:
+        speed(args.runs)
+    print("\ntargets met" if ok else "\nTARGET MISSED")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
