@@ -43,7 +43,6 @@ import numpy as np
 
 from roomba_dsl.cli.lookalikes import mission_needs
 from roomba_dsl.execute.dryrun import DryRun
-from roomba_dsl.execute.executor import execute
 from roomba_dsl.execute.robot import Segment, SegmentEnd
 from roomba_dsl.localize.lint import Need, Proposal, lookalike_warnings, propose_marks
 from roomba_dsl.localize.localisability import DEPTH, SAMPLES, LookalikeModel
@@ -142,16 +141,7 @@ def measured_arrivals(
     for seed in range(trials):
         if foreign:
             rng = np.random.default_rng(seed)
-            robot = FloorRobot(dry.the_map, dry.true_start(rng), rng)
-            result = execute(
-                dry.legs,
-                dry.the_map,
-                robot,
-                dry.localizer,
-                dry.replan,
-                start=dry.plan.start,
-                config=dry.config,
-            )
+            result = dry.run_on(FloorRobot(dry.the_map, dry.true_start(rng), rng))
         else:
             result = dry.trial(seed)
         label = result.outcome.value

@@ -5,8 +5,8 @@
 # aisles around them are alike too (4.0 m and 3.0 m, turned half round), so from
 # wherever the robot is put down, arriving at D looks exactly like arriving at F.
 # This is maps/lookalike.yaml with the marks `roomba-dsl validate --mission
-# examples/missions/lookalike-dock.mission --propose-marks` proposes: two stripes across
-# the spur just before D, which F does not have, and four before A, which C does not
+# examples/missions/lookalike-dock.mission --propose-marks` proposes: four stripes across
+# the spur just before D, which F does not have, and two before A, which C does not
 # have (a robot put down anywhere finds which half of the loop it is on).
 #
 #   F--f--E----c----C
@@ -19,11 +19,11 @@ name: lookalike-marked
 description: A dock at the end of a 2.0 m spur, and a second 2.0 m spur elsewhere.
 
 crossroads:
-  A: {x: 0.0, y: 0.0, mark: 4}  # four stripes before A
+  A: {x: 0.0, y: 0.0, mark: 2}  # two stripes before A
   B: {x: 4.0, y: 0.0}
   C: {x: 4.0, y: 3.0}
   E: {x: 0.0, y: 3.0}
-  D: {x: 6.0, y: 0.0, mark: 2}  # two stripes before D
+  D: {x: 6.0, y: 0.0, mark: 4}  # four stripes before D
   F: {x: -2.0, y: 3.0}
 
 paths:

@@ -62,7 +62,7 @@ def test_the_warning_names_the_lookalike_and_a_mark_count(
 ) -> None:
     _, (warning,) = _validate_json(str(MAPS / "lookalike.yaml"), capsys=capsys)
     assert "looks like arriving at F on f1" in warning["message"]
-    assert "mark: 1" in warning["hint"] and "path d longer" in warning["hint"]
+    assert "`mark: 2`" in warning["hint"] and "path d longer" in warning["hint"]
     line = (MAPS / "lookalike.yaml").read_text().splitlines()[warning["line"] - 1]
     assert line[warning["column"] - 1 :].startswith("D:")
 

@@ -21,6 +21,7 @@ from roomba_dsl.execute.legs import make_replanner
 from roomba_dsl.execute.montecarlo import DEFAULT_SLOTS
 from roomba_dsl.execute.pool import auto_workers, run_trials
 from roomba_dsl.execute.result import CrossroadReport, RunResult
+from roomba_dsl.execute.robot import Robot
 from roomba_dsl.execute.simulation import Simulation
 from roomba_dsl.execute.stats import Summary, summarize
 from roomba_dsl.execute.triplog import TripLogWriter
@@ -57,7 +58,27 @@ class DryRun(Simulation):
             perfect_turns=self.perfect_turns,
             turns=self.turns,
         )
-        result = execute(
+        result = self.run_on(
+            robot,
+            log=log,
+            on_crossroad=on_crossroad,
+            keep_reports=keep_reports,
+            keep_samples=keep_samples,
+        )
+        return replace(result, drift_m=robot.drift_m)
+
+    def run_on(
+        self,
+        robot: Robot,
+        *,
+        log: TripLogWriter | None = None,
+        on_crossroad: Callable[[CrossroadReport], None] | None = None,
+        keep_reports: bool = True,
+        keep_samples: bool = False,
+    ) -> RunResult:
+        """The mission once on ``robot`` (a simulator of another kind, placed by its
+        caller at :meth:`true_start`), with the filter and pilot of every trial."""
+        return execute(
             self.legs,
             self.the_map,
             robot,
@@ -70,7 +91,6 @@ class DryRun(Simulation):
             keep_reports=keep_reports,
             keep_samples=keep_samples,
         )
-        return replace(result, drift_m=robot.drift_m)
 
     def trials(
         self,

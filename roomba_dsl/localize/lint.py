@@ -91,8 +91,9 @@ def _hint(result: Confidence, marks: Callable[[str], int]) -> str:
     other = result.lookalike
     if other is None:
         return "add a tape mark (`validate --propose-marks`), or move the station"
+    # Two stripes or more: a scuff or a seam of the tape reads as one where there is none.
     taken = {marks(other.other), marks(other.path)}
-    count = next(k for k in range(1, len(taken) + 2) if k not in taken)
+    count = next(k for k in range(2, len(taken) + 3) if k not in taken)
     return (
         f"add a tape mark of {count} stripe{'s' if count > 1 else ''} at {result.crossroad} "
         f"(`mark: {count}`; `validate --propose-marks` checks it), make path "
@@ -154,9 +155,9 @@ def propose_marks(
     crossroad or, once that is tried, the places its lookalike names; of the counts the
     lines into that crossroad have room for (the profile's mark layout), the one that
     raises the sum of the confidences (mean and tenth percentile, each counted up to its
-    need's threshold) the most (ties:
-    the count least like the marks already there, which a miscount or a scuff cannot
-    turn into another). A place that raises nothing is left unmarked.
+    need's threshold) the most; of counts that tie, those least like the marks already
+    there (a miscount or a scuff turns none into another), and of those the fewest
+    stripes. A place that raises nothing is left unmarked.
     """
 
     def evaluate(trial: LookalikeModel) -> tuple[Confidence, ...]:
@@ -171,12 +172,12 @@ def propose_marks(
     tried: set[str] = set()
     while (place := _next_place(current, needs, tried)) is not None:
         tried.add(place)
-        best: tuple[tuple[float, float], int, LookalikeModel, tuple[Confidence, ...]] | None
+        best: tuple[tuple[float, float, int], int, LookalikeModel, tuple[Confidence, ...]] | None
         best = None
         for stripes in _counts_with_room(model, place, params):
             trial = model.with_marks(_marked(model, place, stripes))
             found = evaluate(trial)
-            rank = (round(score(found), 2), _distinctness(model, stripes))
+            rank = (round(score(found), 2), round(_distinctness(model, stripes)), -stripes)
             if best is None or rank > best[0]:
                 best = (rank, stripes, trial, found)
         if best is None or best[0][0] <= round(score(current), 2):
