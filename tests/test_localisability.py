@@ -17,9 +17,14 @@ from roomba_dsl.localize.lint import Need, propose_marks
 from roomba_dsl.localize.localisability import LookalikeModel, arrival_confidence
 from roomba_dsl.localize.marks import stripe_log_likelihood
 from roomba_dsl.localize.profile import load_profile
-from roomba_dsl.map.load import load_map
+from roomba_dsl.localize.sparse import SparseParams
+from roomba_dsl.map.generate import generate_grid
+from roomba_dsl.map.load import load_map, map_from_document
 from roomba_dsl.map.locate import crossroad_spans
+from roomba_dsl.map.model import Map
 from roomba_dsl.map.yamlio import load_yaml
+from roomba_dsl.sim.synthetic import random_walk
+from roomba_dsl.sim.world import NoiseWorld, drive_route
 from tests.conftest import DATA, MAPS, ROOT, assert_expected_diagnostics
 
 CASES = DATA / "maps" / "lookalikes"
@@ -181,3 +186,36 @@ def test_the_sparse_step_reads_stripes_as_the_dense_update() -> None:
     sparse = localizer.step(localizer.initial_sparse(), None, samples, stripes=2)
     np.testing.assert_array_equal(sparse.belief.dense(), dense.log_belief)
     assert localizer.top(sparse.belief)[0][0] == "d1"
+
+
+def _marked_grid() -> Map:
+    document = generate_grid(12, 12, seed=1)
+    for i, crossroad in enumerate(sorted(document["crossroads"])[::7]):
+        document["crossroads"][crossroad]["mark"] = 1 + i % 4
+    return map_from_document(document)
+
+
+def test_sparse_steps_read_stripes_as_the_dense_steps_do() -> None:
+    the_map = _marked_grid()
+    params = SparseParams(min_states=0, max_support_fraction=0.5)  # sparse on a small map
+    localizer = Localizer.build(the_map, PROFILE, params)
+    rng = np.random.default_rng(4)
+    names = list(the_map.directed_paths)
+    sparse_steps = 0
+    for _ in range(6):
+        start = names[int(rng.integers(len(names)))]
+        route, actions = random_walk(the_map, start, 10, rng)
+        trip, _ = drive_route(NoiseWorld(), the_map, route, actions, rng, PROFILE)
+        belief = localizer.initial_sparse(start)
+        for segment in trip.segments:
+            assert segment.stripes is not None  # a marked map: every arrival is read
+            step = localizer.step(belief, segment.action, segment.samples, stripes=segment.stripes)
+            dense = localizer.update(
+                belief.dense(), segment.action, segment.samples, None, segment.stripes
+            )
+            if not step.dense:
+                sparse_steps += 1
+                got = np.exp(step.belief.dense())
+                np.testing.assert_allclose(got, np.exp(dense.log_belief), rtol=0, atol=0.02)
+            belief = step.belief
+    assert sparse_steps >= 20  # the comparison is not vacuous

@@ -71,7 +71,9 @@ from roomba_dsl.localize.sparse import (
     SparseBeliefs,
     SparseParams,
     SparseTables,
+    StateEvidence,
     crossroad_mass,
+    evidence_on_rows,
     first_absent,
     log_totals,
     settle,
@@ -800,6 +802,25 @@ class Localizer:
     def has_marks(self) -> bool:
         return bool(self.arrival_marks.any())
 
+    def stripe_evidence(self, stripes: Sequence[int | None] | None) -> StateEvidence | None:
+        """The stripes read as per-state evidence for a sparse step (None: nothing read,
+        or a map without marks); a trial without a reading gets factor 1."""
+        if stripes is None or not self.reads_marks(stripes):
+            return None
+        counts = np.arange(self.mark_params.max_stripes + 1)
+        rows = np.zeros((len(stripes), counts.shape[0]))
+        for k, read in enumerate(stripes):
+            if read is not None:
+                rows[k] = stripe_log_likelihood(read, counts, self.mark_params)
+        present = np.unique(np.append(self.arrival_marks, 0))
+        marks = self.arrival_marks
+
+        def log_factor(trial: IntArray, state: IntArray) -> FloatArray:
+            out: FloatArray = rows[trial, marks[state]]
+            return out
+
+        return StateEvidence(log_factor, np.max(rows[:, present], axis=1))
+
     def with_stripes(
         self, measurements: Measurements, stripes: Sequence[int | None] | None
     ) -> Measurements:
@@ -875,21 +896,17 @@ class Localizer:
 
         Args:
             edge_log_factor: called with the trial's row in this batch.
-            stripes: each trial's stripe count (None: not read). A trial that read one,
-                on a map with marks, steps dense: the sparse step has no mark term.
+            stripes: each trial's stripe count (None: not read).
         """
         count = beliefs.count
         limit = self.sparse_params.max_support(self.size)
         sizes = beliefs.counts
-        marked = self.reads_marks(stripes)
-        if count == 1 and 0 < sizes[0] <= limit and not marked:  # one trial, sparse
-            alone = self._sparse_alone(beliefs, actions[0], segments, edge_log_factor)
+        read = self.stripe_evidence(stripes)
+        if count == 1 and 0 < sizes[0] <= limit:  # one trial, sparse: the short way
+            alone = self._sparse_alone(beliefs, actions[0], segments, edge_log_factor, read)
             if alone is not None:
                 return alone
         dense = (sizes == 0) | (sizes > limit)
-        if marked:
-            assert stripes is not None
-            dense |= np.array([k is not None for k in stripes])
         evidence, entropy = np.zeros(count), np.full(count, math.nan)
         unmatched, reset = np.zeros(count, dtype=bool), np.zeros(count, dtype=bool)
         parts: list[tuple[IntArray, SparseBeliefs]] = []
@@ -910,6 +927,7 @@ class Localizer:
                 codes,
                 segments if whole else segments.take(rows),
                 edge_log_factor if whole else _on_rows(edge_log_factor, rows),
+                read if whole else evidence_on_rows(read, rows),
             )
             if outcome.done.shape[0]:
                 done = rows[outcome.done]
@@ -954,6 +972,7 @@ class Localizer:
         action: Action | None,
         segments: Resampled,
         edge_log_factor: EdgeLogFactor | None,
+        evidence: StateEvidence | None = None,
     ) -> SparseEstimates | None:
         """:meth:`step_batch` of one trial whose step is sparse (None: it must be dense);
         the same numbers as the general way, with less bookkeeping."""
@@ -967,6 +986,7 @@ class Localizer:
             np.array([code], dtype=np.intp),
             segments,
             edge_log_factor,
+            evidence,
         )
         if not outcome.done.shape[0]:
             return None

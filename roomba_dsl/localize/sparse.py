@@ -16,7 +16,9 @@ A sparse step, from a support ``S`` with floor ``f`` (``m_F = (N - |S|) f``)::
 What is **exact** (the dense step's numbers, given this input): the transported mass
 of the support, through the same transition table (with an optional per-edge
 log-likelihood factor, for turn evidence); the kidnap mass ``eps``, uniform; and the
-likelihood of every path in ``S'``. What is **approximate**:
+likelihood of every path in ``S'`` (with an optional per-state factor, for a tape mark's
+stripe count: :class:`StateEvidence`; off the support it is taken at its most, so the
+floor errs heavier and criterion (c) stays a bound). What is **approximate**:
 
 1. *The floor's own transport.* ``T`` applied to a uniform floor is not uniform (a
    state with more ways in gets more); it is spread uniformly, mass kept. Any single
@@ -102,6 +104,17 @@ prediction (arrays of one shape: the trial's row in the batch, the directed path
 arrived on, the one departed on). For turn evidence, ``log p(measured rotation | the
 turn from src to dst)`` as a ratio to the rotation's marginal: the floor's and the
 kidnap's mass, whose edges are not enumerated, take factor 1."""
+
+
+@dataclass(frozen=True, eq=False)
+class StateEvidence:
+    """A log-likelihood per state beside the shape's (a tape mark's stripe count), for
+    a batch of K trials: ``log_factor(trial, state)`` on the support's entries, and
+    ``else_log[k]``, the most it can be for any state off row k's support (what the
+    floor's estimate and the kidnap bound (c) are multiplied by: the safe side)."""
+
+    log_factor: Callable[[IntArray, IntArray], FloatArray]
+    else_log: FloatArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -368,6 +381,7 @@ def sparse_step(
     codes: IntArray,
     segments: Resampled,
     edge_log_factor: EdgeLogFactor | None = None,
+    evidence: StateEvidence | None = None,
 ) -> SparseOutcome:
     """Predict, measure and correct K beliefs over their supports (module docstring).
 
@@ -375,6 +389,7 @@ def sparse_step(
         beliefs: K rows, each with a non-empty support smaller than the map.
         codes: ``(K,)`` each row's action table (``tables.stay``: no prediction).
         segments: K resampled segments, one per row.
+        evidence: more evidence per state (None: the shape's alone).
     """
     count = beliefs.count
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -383,7 +398,9 @@ def sparse_step(
         if count == 1:  # one trial: no rows to pick
             if wide[0]:
                 return SparseOutcome(_NO_ROWS, beliefs.take(_NO_ROWS), np.empty(0), wide)
-            beliefs_out, log_z, dense = _correct(bank, model, params, beliefs.size, prior, segments)
+            beliefs_out, log_z, dense = _correct(
+                bank, model, params, beliefs.size, prior, segments, evidence
+            )
             if dense[0]:
                 return SparseOutcome(_NO_ROWS, beliefs.take(_NO_ROWS), np.empty(0), dense)
             return SparseOutcome(_ONE_ROW, beliefs_out, log_z, dense)
@@ -393,7 +410,10 @@ def sparse_step(
         if wide.any():
             rows = (~wide).nonzero()[0]
             prior, segments = prior.take(rows), segments.take(rows)
-        beliefs_out, log_z, dense = _correct(bank, model, params, beliefs.size, prior, segments)
+            evidence = evidence_on_rows(evidence, rows)
+        beliefs_out, log_z, dense = _correct(
+            bank, model, params, beliefs.size, prior, segments, evidence
+        )
     fine = ~dense
     if not fine.all():
         keep = fine.nonzero()[0]
@@ -401,6 +421,18 @@ def sparse_step(
         wide[rows[dense]] = True
         rows = rows[keep]
     return SparseOutcome(rows, beliefs_out, log_z, wide)
+
+
+def evidence_on_rows(evidence: StateEvidence | None, rows: IntArray) -> StateEvidence | None:
+    """``evidence`` for a sub-batch: trial t of it is trial ``rows[t]`` of the batch."""
+    if evidence is None:
+        return None
+    outer = evidence.log_factor
+
+    def on_rows(trial: IntArray, state: IntArray) -> FloatArray:
+        return outer(rows[trial], state)
+
+    return StateEvidence(on_rows, evidence.else_log[rows])
 
 
 def _constant(values: npt.ArrayLike, dtype: type) -> npt.NDArray[Any]:
@@ -616,6 +648,7 @@ def _correct(
     n: int,
     pred: _Prior,
     segments: Resampled,
+    evidence: StateEvidence | None = None,
 ) -> tuple[SparseBeliefs, FloatArray, BoolArray]:
     q, starts, counts = pred.q, pred.starts, pred.counts
     k = counts.shape[0]
@@ -635,6 +668,8 @@ def _correct(
     floor_lik = -model.gate_m / model.tau_m
     log_lik_all = np.logaddexp(costs_all * (-1.0 / model.tau_m), floor_lik)
     costs, log_lik = costs_all[: q.shape[0]], log_lik_all[: q.shape[0]]
+    if evidence is not None:  # e.g. the stripes read: exact on the support, bounded off it
+        log_lik = log_lik + evidence.log_factor(rows, q)
     # The band's mean likelihood, from the probes (log of the mean of their L).
     band_lik = np.logaddexp.reduce(log_lik_all[q.shape[0] :].reshape(k, PROBES), axis=1)
     band_lik -= math.log(PROBES)
@@ -648,6 +683,8 @@ def _correct(
     log_else = (np.log(pred.spread) + peak) + np.logaddexp(
         np.log(n_band) + band_lik, np.log(n_rest) + floor_lik
     )
+    if evidence is not None:
+        log_else = log_else + evidence.else_log
     joint = (np.log(pred.prior) + at(peak)) + log_lik
     # -- correct ---------------------------------------------------------------------
     top = np.maximum.reduceat(joint, starts)
@@ -658,6 +695,8 @@ def _correct(
     else_mass = np.exp(log_else - log_z)
     # -- the criterion (module docstring, a-d) ---------------------------------------
     perfect = np.log(pred.spread_max) + peak + math.log1p(math.exp(floor_lik))
+    if evidence is not None:
+        perfect = perfect + evidence.else_log
     dense = (
         (else_mass > params.floor_mass)
         | (perfect >= math.log(params.kidnap_ratio) + top)
