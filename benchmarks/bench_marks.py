@@ -288,11 +288,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--measure", type=int, default=200, help="trials for the comparison")
     parser.add_argument("--seeds", type=int, default=2, help="more 30x30 grids (seeds 1..)")
     parser.add_argument("--runs", type=int, default=3, help="runs of the speed figure")
-    parser.add_argument("--scenario", choices=[*SCENARIOS, "all"], default="all")
+    parser.add_argument(
+        "--scenario", choices=[*SCENARIOS, "all", "none"], default="all", help="none: speed only"
+    )
     args = parser.parse_args(argv)
     print(f"command: {' '.join([Path(sys.argv[0]).name, *(argv or sys.argv[1:])])}")
     ok = True
-    chosen = SCENARIOS if args.scenario == "all" else {args.scenario: SCENARIOS[args.scenario]}
+    chosen = {
+        "all": SCENARIOS,
+        "none": {},
+        **{name: {name: make} for name, make in SCENARIOS.items()},
+    }[args.scenario]
     for name, make in chosen.items():
         seeds = range(1 + args.seeds) if name == "grid30" else range(1)
         for seed in seeds:

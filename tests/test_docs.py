@@ -42,6 +42,7 @@ SMALLER = {
     "--steps": 5,
     "--hogs": 1,
     "--grid": 5,
+    "--measure": 10,
 }
 """Counts a test may lower (the command is otherwise the document's): a figure in the
 docs comes from the full count, the test checks that the command still runs."""

@@ -82,7 +82,7 @@ from roomba_dsl.localize.sparse import (
     top_entries,
 )
 from roomba_dsl.localize.turns import RotationLikelihood, TurnGeometry
-from roomba_dsl.map.model import Action, Branch, ExitShape, Map
+from roomba_dsl.map.model import Action, Branch, Map
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
@@ -126,8 +126,9 @@ def _transition_tables(map_: Map, names: tuple[str, ...]) -> tuple[IntArray, Flo
     """``(A, N, W)`` source indices and probabilities of every action's reverse table.
 
     ``Map.exits(arrive_on, action)`` is the same, turn for turn, at arrivals of one
-    :class:`~roomba_dsl.map.model.ExitShape`; with the branch arrived by, the branches
-    its exits leave by are the same too. So the map is asked once per kind of (exit
+    :class:`~roomba_dsl.map.model.ExitShape` (:meth:`Map.exit_shape`: the crossroad's
+    reliability and the turns of its branches); with the branch arrived by, the
+    branches its exits leave by are the same too. So the map is asked once per kind of (exit
     shape, arrival branch) and the answer is carried to every arrival of that kind by
     branch: a 100x100 grid asks 4 x a few dozen questions, not 160,000.
     Within a state's row the sources are in state order (what summing them relies on
@@ -141,15 +142,21 @@ def _transition_tables(map_: Map, names: tuple[str, ...]) -> tuple[IntArray, Flo
     for name, c in crossroad_ids.items():
         for dp in map_.departing(name):
             departing[c, dp.departs.branch.index] = index[dp.name]
-    kinds: dict[tuple[ExitShape, Branch], int] = {}
+    kinds: dict[tuple[str | None, tuple[Branch, ...], Branch], int] = {}
     representative: list[str] = []
     kind_of = np.empty(n, dtype=np.intp)
     at = np.empty(n, dtype=np.intp)
+    overrides = map_.reliability_overrides
+    # The exit shape is the crossroad's reliability and the turns its branches give
+    # from the branch arrived by: the same for one (table, branches, arrival branch),
+    # which is cheaper to key on than the shape itself (a table per crossroad that
+    # overrides one, so alike overrides are asked apart: the same answers).
+    branches = {name: map_.branches(name) for name in crossroad_ids}
     for i, name in enumerate(names):
         dp = map_.directed_paths[name]
-        crossroad = dp.destination
-        # The exit shape gives the exits' turns; with the arrival branch, their branches.
-        key = (map_.exit_shape(name), dp.arrives.branch)
+        crossroad = dp.arrives.crossroad
+        owner = crossroad if crossroad in overrides else None
+        key = (owner, branches[crossroad], dp.arrives.branch)
         kind = kinds.get(key)
         if kind is None:
             kind = kinds[key] = len(representative)

@@ -56,6 +56,7 @@ from roomba_dsl.map.model import Action, DirectedPath, Map
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
+BoolArray = npt.NDArray[np.bool_]
 
 DEPTH = 4
 """Segments of history before the arrival ("within a few crossroads")."""
@@ -127,15 +128,16 @@ class LookalikeModel:
         marks = np.array([the_map.arrival_mark(n) for n in names], dtype=np.intp)
         where = {name: i for i, name in enumerate(the_map.crossroads)}
         paths = [the_map.directed_paths[n] for n in names]
-        shape_of, shapes = _distinct_shapes(the_map, names, params.resample_points)
+        ends = np.array([(*p.geometry[0], *p.geometry[-1]) for p in paths], dtype=float)
+        straight = np.array([len(p.geometry) == 2 for p in paths])
+        shape_of, shapes = _distinct_shapes(paths, ends, straight, params.resample_points)
         src, prob = transition_arrays(the_map, names)
         spread_m = params.gate_m / params.resample_points / SPREADS_IN_GATE
         llr = -_noisy_costs(shapes, params.scale_min, params.scale_max, spread_m) / params.tau_m
         tables = SparseTables.build(src, prob)
-        depart, arrive = _headings(paths, from_end=False), _headings(paths, from_end=True)
-        nominal = depart[tables.dst] - arrive[None, :, None]
-        nominal = np.round((nominal + math.pi) % (2 * math.pi) - math.pi, 9)
-        values, nominal_of = np.unique(nominal, return_inverse=True)
+        depart = _headings(paths, ends, straight, from_end=False)
+        arrive = _headings(paths, ends, straight, from_end=True)
+        values, nominal_of = _nominal_rotations(tables.dst, depart, arrive)
         return cls(
             the_map=the_map,
             names=names,
@@ -148,7 +150,7 @@ class LookalikeModel:
             depart_rad=depart,
             arrive_rad=arrive,
             nominal_rad=values,
-            nominal_of=nominal_of.reshape(nominal.shape).astype(np.intp),
+            nominal_of=nominal_of,
             rotation=RotationLikelihood.from_params(params),
             kidnap_p=params.kidnap_p,
             marks=marks,
@@ -164,29 +166,44 @@ class LookalikeModel:
         return replace(self, marks=marks)
 
 
-def _headings(paths: Sequence[DirectedPath], *, from_end: bool) -> FloatArray:
+def _headings(
+    paths: Sequence[DirectedPath], ends: FloatArray, straight: BoolArray, *, from_end: bool
+) -> FloatArray:
     """The filter's nominal headings (:class:`~roomba_dsl.localize.turns.TurnGeometry`):
     a straight line's own, other lines' over the measuring windows."""
     window = ARRIVE_WINDOW_M if from_end else DEPART_WINDOW_M
-    ends = np.array([(*p.geometry[0], *p.geometry[-1]) for p in paths], dtype=float)
     out: FloatArray = np.arctan2(ends[:, 3] - ends[:, 1], ends[:, 2] - ends[:, 0])
-    for i, path in enumerate(paths):
-        if len(path.geometry) != 2:
-            out[i] = window_heading_rad(path, window, from_end=from_end)
+    for i in np.flatnonzero(~straight).tolist():
+        out[i] = window_heading_rad(paths[i], window, from_end=from_end)
     return out
 
 
+def _nominal_rotations(
+    dst: IntArray, depart: FloatArray, arrive: FloatArray
+) -> tuple[FloatArray, IntArray]:
+    """The distinct nominal rotations of the exits in ``dst`` (``(A + 1, N, W)``) and
+    each exit's index into them. The actions' tables list the same exits where every
+    turn can happen (the usual reliability tables): then one is worked out for all."""
+    actions = dst.shape[0] - 1
+    same = all(np.array_equal(dst[a], dst[0]) for a in range(1, actions))
+    tables = dst[:1] if same else dst
+    nominal = depart[tables] - arrive[None, :, None]
+    nominal = np.round((nominal + math.pi) % (2 * math.pi) - math.pi, 9)
+    values, where = np.unique(nominal, return_inverse=True)
+    ids = where.reshape(nominal.shape).astype(np.intp)
+    if same:
+        ids = np.broadcast_to(ids, dst.shape)
+    return values, ids
+
+
 def _distinct_shapes(
-    the_map: Map, names: tuple[str, ...], points: int
+    paths: Sequence[DirectedPath], ends: FloatArray, straight: BoolArray, points: int
 ) -> tuple[IntArray, FloatArray]:
     """Each directed path's shape index and the ``(U, points, 2)`` canonical shapes.
 
     Straight lines are one shape per length (to 0.1 µm, as the filter's bank dedupes),
     found without resampling each: a grid's 40,000 paths have a few hundred shapes.
     """
-    paths = [the_map.directed_paths[n] for n in names]
-    ends = np.array([(*p.geometry[0], *p.geometry[-1]) for p in paths], dtype=float)
-    straight = np.array([len(p.geometry) == 2 for p in paths])
     length = np.round(np.hypot(ends[:, 2] - ends[:, 0], ends[:, 3] - ends[:, 1]), 7)
     # A key per path: its length for a straight line, its own index (< 0) otherwise.
     key = np.where(straight, length, -1.0 - np.arange(len(paths)))
@@ -195,7 +212,8 @@ def _distinct_shapes(
     for i, at in enumerate(first.tolist()):
         line = np.array(paths[at].geometry, dtype=float)
         canon[i] = canonical_shapes(resample_batch(line[None], points))[0]
-    bank = ReferenceBank.from_shapes(tuple(names[i] for i in first), canon, np.zeros(len(first)))
+    names = tuple(paths[i].name for i in first.tolist())
+    bank = ReferenceBank.from_shapes(names, canon, np.zeros(len(first)))
     # The bank merges loops and bends that are one shape up to a rigid motion.
     return bank.shape_of[shape_of.reshape(-1)], bank.shapes
 
