@@ -2,7 +2,8 @@
 
 At every crossroad: the robot reports the segment it drove; the Bayes filter is
 stepped (over the belief's support once it is localized: :meth:`Localizer.step`) with
-the action taken before the segment, the rotation there and the segment's odometry; the
+the action taken before the segment, the rotation there, the segment's odometry and the
+stripes of a tape mark read on it (where the robot reads them); the
 crossroad step (:func:`roomba_dsl.execute.step.crossroad`: the pilot decides from the
 belief, the trip records it) gives the action; the robot performs it. Every step is a
 record in the trip log when one is given. The same loop runs the topological simulator
@@ -95,7 +96,11 @@ def execute(
             rotation = measure_rotation(previous, segment.samples)
             previous = segment.samples
             estimate = localizer.step(
-                belief_now, action_before, segment.samples, rotation_rad=rotation
+                belief_now,
+                action_before,
+                segment.samples,
+                rotation_rad=rotation,
+                stripes=segment.stripes,
             )
             belief_now = estimate.belief
             top = localizer.top(belief_now, 3)

@@ -8,22 +8,24 @@ running advance together, one crossroad per step:
 1. **drive**: the trials are grouped by the kind of course they are driving (as many
    simulation steps, spot turns at the same steps: :attr:`Course.kind`; on a grid,
    thousands of paths are a few hundred kinds); each draws its noise from its own
-   generator (:func:`roomba_dsl.sim.noise.draw_noise`), then
+   generator (:func:`roomba_dsl.sim.noise.draw_noise`) and, on a map with marks, the
+   stripes it reads (:func:`roomba_dsl.sim.stripes.read_stripes`), then
    :func:`roomba_dsl.sim.noise.drive_courses` drives the whole group at once, a course
    per row;
 2. **filter**: each group's segments are resampled at once (:class:`Resampled`),
    then :meth:`Localizer.step_batch` steps every trial's sparse belief with its own
-   action, rotation and segment (over its support once localized, densely where not:
-   :mod:`roomba_dsl.localize.sparse`), and :meth:`Localizer.best_sparse` reads them;
+   action, rotation, segment and stripe count (over its support once localized,
+   densely where not: :mod:`roomba_dsl.localize.sparse`), and
+   :meth:`Localizer.best_sparse` reads them;
 3. **decide**: per trial, :func:`roomba_dsl.execute.step.crossroad`, the one crossroad
    step every driver takes (the pilot decides, the trip records it);
 4. **turn**: per trial, :meth:`TurnModel.draw` from its own generator.
 
 Only steps 1 and 2 are batched. Trial ``i`` draws from
 ``np.random.default_rng(seeds[i])`` in the order the TopologicalRobot does (start, then
-per crossroad the segment's noise and the turn), and every batched operation works
-along a trial's row, giving bit for bit what the trial gives alone; so trial ``i`` has
-the same :class:`RunResult` as ``DryRun.trial(seeds[i])`` (tests/test_montecarlo.py
+per crossroad the segment's noise, the stripes it reads and the turn), and every batched
+operation works along a trial's row, giving bit for bit what the trial gives alone; so
+trial ``i`` has the same :class:`RunResult` as ``DryRun.trial(seeds[i])`` (tests/test_montecarlo.py
 checks it). The trials run in a rolling pool of slots: when one ends, its slot takes
 the next seed, so the batch stays full until the last trials. Results keep no
 per-crossroad reports, as the sequential Monte Carlo did not.
@@ -64,6 +66,7 @@ from roomba_dsl.sim.noise import (
     draw_noise,
     drive_courses,
 )
+from roomba_dsl.sim.stripes import read_stripes
 from roomba_dsl.sim.topological import TurnModel, odometry_drift_m
 
 MAX_BELIEF_ENTRIES = 1 << 23
@@ -257,11 +260,17 @@ def _drive_and_filter(
     running: list[_Trial] = []
     parts: list[Resampled] = []
     rotations: list[float | None] = []
+    stripes: list[int | None] | None = [] if sim.the_map.arrival_marks else None
+    marks = sim.profile.marks
     for members in groups.values():
         driven = [course_of(trial.driving) for trial in members]
         draws = NoiseDraws.empty(driven[0], len(members))
         for row, (trial, course) in enumerate(zip(members, driven, strict=True)):
             draw_noise(draws, row, course, trial.rng, sim.noise)
+            if stripes is not None:  # the mark is read after the noise, as TopologicalRobot
+                stripes.append(
+                    read_stripes(sim.the_map.arrival_mark(trial.driving), marks, trial.rng)
+                )
         at = np.array([trial.slot for trial in members])
         stacked = Course.stack(driven)
         drives = drive_courses(stacked, table.tracks_at(at), draws, sim.profile, sim.noise)
@@ -276,6 +285,7 @@ def _drive_and_filter(
         actions,
         Resampled.concatenate(parts),
         rotations_rad=rotations,
+        stripes=stripes,
     )
     table.store(rows, estimates.beliefs)
     state_i, p_state, crossroad_i, p_crossroad = localizer.best_sparse(estimates.beliefs)

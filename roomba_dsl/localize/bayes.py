@@ -20,6 +20,11 @@ for each ``x_j`` (:func:`with_turn_evidence`): the rotation says which turn was 
 from wherever the robot was, not where it was, so a mis-turn is seen at the crossroad
 where it happens. Without a rotation (the first segment, a gap) the model is as is.
 
+Tape marks: where the robot read a stripe count ``k`` before the crossroad
+(``Segment.stripes``), the correction is also weighted by ``p(k | the mark state s
+arrives with)`` (:mod:`roomba_dsl.localize.marks`, ``Map.arrival_mark``). No reading
+(None), or a map without marks, leaves the correction as it was, bit for bit.
+
 ``eps`` (the profile's ``kidnap_p``, 2 %) is the probability of being somewhere
 unexpected: a robot picked up and put down elsewhere, or a crossroad missed. It keeps
 every state's prior above ``eps / N``, so a kidnapped robot is found again within a few
@@ -51,7 +56,8 @@ from types import MappingProxyType
 import numpy as np
 import numpy.typing as npt
 
-from roomba_dsl.localize.profile import LocalizationParams, RobotProfile
+from roomba_dsl.localize.marks import stripe_log_likelihood
+from roomba_dsl.localize.profile import LocalizationParams, MarkParams, RobotProfile
 from roomba_dsl.localize.shape import (
     ReferenceBank,
     Resampled,
@@ -65,7 +71,9 @@ from roomba_dsl.localize.sparse import (
     SparseBeliefs,
     SparseParams,
     SparseTables,
+    StateEvidence,
     crossroad_mass,
+    evidence_on_rows,
     far_cost_m,
     first_absent,
     log_totals,
@@ -75,7 +83,7 @@ from roomba_dsl.localize.sparse import (
     top_entries,
 )
 from roomba_dsl.localize.turns import RotationLikelihood, TurnGeometry
-from roomba_dsl.map.model import Action, Branch, ExitShape, Map
+from roomba_dsl.map.model import Action, Branch, Map
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
@@ -109,12 +117,19 @@ def build_transitions(the_map: Map, names: tuple[str, ...]) -> Mapping[Action, T
     )
 
 
+def transition_arrays(the_map: Map, names: tuple[str, ...]) -> tuple[IntArray, FloatArray]:
+    """The reverse tables of every action stacked: ``(A, N, W)`` sources and
+    probabilities, in :data:`ACTIONS` order (what :func:`build_transitions` splits)."""
+    return _transition_tables(the_map, names)
+
+
 def _transition_tables(the_map: Map, names: tuple[str, ...]) -> tuple[IntArray, FloatArray]:
     """``(A, N, W)`` source indices and probabilities of every action's reverse table.
 
     ``Map.exits(arrive_on, action)`` is the same, turn for turn, at arrivals of one
-    :class:`~roomba_dsl.map.model.ExitShape`; with the branch arrived by, the branches
-    its exits leave by are the same too. So the map is asked once per kind of (exit
+    :class:`~roomba_dsl.map.model.ExitShape` (:meth:`Map.exit_shape`: the crossroad's
+    reliability and the turns of its branches); with the branch arrived by, the
+    branches its exits leave by are the same too. So the map is asked once per kind of (exit
     shape, arrival branch) and the answer is carried to every arrival of that kind by
     branch: a 100x100 grid asks 4 x a few dozen questions, not 160,000.
     Within a state's row the sources are in state order (what summing them relies on
@@ -128,15 +143,21 @@ def _transition_tables(the_map: Map, names: tuple[str, ...]) -> tuple[IntArray, 
     for name, c in crossroad_ids.items():
         for dp in the_map.departing(name):
             departing[c, dp.departs.branch.index] = index[dp.name]
-    kinds: dict[tuple[ExitShape, Branch], int] = {}
+    kinds: dict[tuple[str | None, tuple[Branch, ...], Branch], int] = {}
     representative: list[str] = []
     kind_of = np.empty(n, dtype=np.intp)
     at = np.empty(n, dtype=np.intp)
+    overrides = the_map.reliability_overrides
+    # The exit shape is the crossroad's reliability and the turns its branches give
+    # from the branch arrived by: the same for one (table, branches, arrival branch),
+    # which is cheaper to key on than the shape itself (a table per crossroad that
+    # overrides one, so alike overrides are asked apart: the same answers).
+    branches = {name: the_map.branches(name) for name in crossroad_ids}
     for i, name in enumerate(names):
         dp = the_map.directed_paths[name]
-        crossroad = dp.destination
-        # The exit shape gives the exits' turns; with the arrival branch, their branches.
-        key = (the_map.exit_shape(name), dp.arrives.branch)
+        crossroad = dp.arrives.crossroad
+        owner = crossroad if crossroad in overrides else None
+        key = (owner, branches[crossroad], dp.arrives.branch)
         kind = kinds.get(key)
         if kind is None:
             kind = kinds[key] = len(representative)
@@ -552,6 +573,9 @@ class Localizer:
     """(C,) crossroads by most arrivals, then map order (how a floor ranks them)."""
     sparse: SparseTables
     sparse_params: SparseParams
+    arrival_marks: IntArray
+    """(N,) the stripes each state arrives with (0: no mark)."""
+    mark_params: MarkParams
     far_m: float = 0.0
     """:func:`~roomba_dsl.localize.sparse.far_cost_m` of the bank (0 on a map stepped
     dense throughout)."""
@@ -611,6 +635,8 @@ class Localizer:
             sparse=SparseTables.build(src, prob),
             sparse_params=sparse_params,
             far_m=far_m,
+            arrival_marks=np.array([the_map.arrival_mark(n) for n in names], dtype=np.intp),
+            mark_params=profile.marks,
         )
 
     @property
@@ -756,15 +782,17 @@ class Localizer:
         action: Action | None,
         samples: npt.ArrayLike,
         rotation_rad: float | None = None,
+        stripes: int | None = None,
     ) -> Estimate:
         """One crossroad: predict with ``action`` (None: no prediction, the first
         segment) and the rotation measured there (None: not measured), then correct with
-        the segment's ``samples``."""
+        the segment's ``samples`` and the stripes read before the crossroad (None: not
+        read)."""
         rows = np.asarray(samples, dtype=float)
         xy = rows[:, 1:3] if rows.ndim == 2 and rows.shape[1] >= 3 else rows.reshape(-1, 2)
         belief = np.asarray(log_belief, dtype=float)[None]
         measured = self.measure_batch(xy[None])
-        return self.advance_batch(belief, (action,), measured, (rotation_rad,)).row(0)
+        return self.advance_batch(belief, (action,), measured, (rotation_rad,), (stripes,)).row(0)
 
     def advance_batch(
         self,
@@ -772,13 +800,56 @@ class Localizer:
         actions: Sequence[Action | None],
         measurements: Measurements,
         rotations_rad: Sequence[float | None] | None = None,
+        stripes: Sequence[int | None] | None = None,
     ) -> Estimates:
         """:meth:`update` of each row of ``(K, N)``: predict with its action (None: not
         at all) and its measured rotation (None, or no ``rotations_rad``: the transition
-        model alone), and correct with its measurement."""
+        model alone), and correct with its measurement and its stripe count (None, or
+        no ``stripes``: not read)."""
         return self.correct_batch(
-            self.priors_batch(log_beliefs, actions, rotations_rad=rotations_rad), measurements
+            self.priors_batch(log_beliefs, actions, rotations_rad=rotations_rad),
+            self.with_stripes(measurements, stripes),
         )
+
+    def reads_marks(self, stripes: Sequence[int | None] | None) -> bool:
+        """Whether ``stripes`` say anything here: a count was read, on a map with marks."""
+        return stripes is not None and any(k is not None for k in stripes) and self.has_marks
+
+    @property
+    def has_marks(self) -> bool:
+        return bool(self.arrival_marks.any())
+
+    def stripe_evidence(self, stripes: Sequence[int | None] | None) -> StateEvidence | None:
+        """The stripes read as per-state evidence for a sparse step (None: nothing read,
+        or a map without marks); a trial without a reading gets factor 1."""
+        if stripes is None or not self.reads_marks(stripes):
+            return None
+        counts = np.arange(self.mark_params.max_stripes + 1)
+        rows = np.zeros((len(stripes), counts.shape[0]))
+        for k, read in enumerate(stripes):
+            if read is not None:
+                rows[k] = stripe_log_likelihood(read, counts, self.mark_params)
+        present = np.unique(np.append(self.arrival_marks, 0))
+        marks = self.arrival_marks
+
+        def log_factor(trial: IntArray, state: IntArray) -> FloatArray:
+            out: FloatArray = rows[trial, marks[state]]
+            return out
+
+        return StateEvidence(log_factor, np.max(rows[:, present], axis=1))
+
+    def with_stripes(
+        self, measurements: Measurements, stripes: Sequence[int | None] | None
+    ) -> Measurements:
+        """``measurements`` with each row's stripe count as evidence (rows without one,
+        and every row on a map without marks, as they are)."""
+        if stripes is None or not self.reads_marks(stripes):
+            return measurements
+        log_lik = measurements.log_likelihood.copy()
+        for k, read in enumerate(stripes):
+            if read is not None:
+                log_lik[k] += stripe_log_likelihood(read, self.arrival_marks, self.mark_params)
+        return Measurements(log_lik, measurements.shape_costs_m, measurements.unmatched)
 
     def priors_batch(
         self,
@@ -820,6 +891,7 @@ class Localizer:
         samples: npt.ArrayLike,
         edge_log_factor: EdgeLogFactor | None = None,
         rotation_rad: float | None = None,
+        stripes: int | None = None,
     ) -> SparseEstimate:
         """:meth:`update` over the belief's support where that is close enough to the
         dense step, the dense step where not (:mod:`roomba_dsl.localize.sparse`); with
@@ -829,7 +901,12 @@ class Localizer:
         segments = Resampled.of(xy[None, :, 0], xy[None, :, 1], self.bank.points)
         beliefs = SparseBeliefs.of((belief,))
         return self.step_batch(
-            beliefs, (action,), segments, edge_log_factor, rotations_rad=(rotation_rad,)
+            beliefs,
+            (action,),
+            segments,
+            edge_log_factor,
+            rotations_rad=(rotation_rad,),
+            stripes=(stripes,),
         ).row(0)
 
     def step_batch(
@@ -840,6 +917,7 @@ class Localizer:
         edge_log_factor: EdgeLogFactor | None = None,
         *,
         rotations_rad: Sequence[float | None] | None = None,
+        stripes: Sequence[int | None] | None = None,
     ) -> SparseEstimates:
         """:meth:`step` of K trials, each with its action (None: no prediction) and its
         resampled segment; row k is bit for bit what trial k gives alone.
@@ -850,15 +928,17 @@ class Localizer:
                 measured). A dense step weighs the transitions by it as
                 :meth:`advance_batch` does (the same numbers); a sparse step takes it
                 as an edge factor (:meth:`turn_log_factor`).
+            stripes: each trial's stripe count (None: not read).
         """
         count = beliefs.count
         limit = self.sparse_params.max_support(self.size)
         sizes = beliefs.counts
         turned = self.turn_log_factor(actions, rotations_rad) if limit > 0 else None
         sparse_factor = _product(edge_log_factor, turned)
+        read = self.stripe_evidence(stripes)
         dense = (sizes == 0) | (sizes > limit)
         if count == 1 and not dense[0]:  # one trial, sparse: the short way
-            alone = self._sparse_alone(beliefs, actions[0], segments, sparse_factor)
+            alone = self._sparse_alone(beliefs, actions[0], segments, sparse_factor, read)
             if alone is not None:
                 return alone
             dense[0] = True  # the same as the general way finds
@@ -882,6 +962,7 @@ class Localizer:
                 codes,
                 segments if whole else segments.take(rows),
                 sparse_factor if whole else _on_rows(sparse_factor, rows),
+                read if whole else evidence_on_rows(read, rows),
             )
             if outcome.done.shape[0]:
                 done = rows[outcome.done]
@@ -903,6 +984,7 @@ class Localizer:
                 _on_rows(edge_log_factor, chunk),
                 limit // width,
                 None if rotations_rad is None else [rotations_rad[r] for r in rows_list],
+                None if stripes is None else [stripes[r] for r in rows_list],
             )
             parts.append((chunk, settled))
             evidence[chunk] = estimates.log_evidence
@@ -929,6 +1011,7 @@ class Localizer:
         action: Action | None,
         segments: Resampled,
         edge_log_factor: EdgeLogFactor | None,
+        evidence: StateEvidence | None = None,
     ) -> SparseEstimates | None:
         """:meth:`step_batch` of one trial whose step is sparse (None: it must be dense);
         the same numbers as the general way, with less bookkeeping."""
@@ -942,6 +1025,7 @@ class Localizer:
             np.array([code], dtype=np.intp),
             segments,
             edge_log_factor,
+            evidence,
         )
         if not outcome.done.shape[0]:
             return None
@@ -963,12 +1047,14 @@ class Localizer:
         edge_log_factor: EdgeLogFactor | None,
         limit: int,
         rotations_rad: Sequence[float | None] | None,
+        stripes: Sequence[int | None] | None = None,
     ) -> tuple[SparseBeliefs, Estimates]:
         """The dense step (:meth:`advance_batch`'s numbers) of a few trials, each posterior
         handed back as a support where it fits (:func:`~roomba_dsl.localize.sparse.settle`)."""
         log_beliefs = beliefs.dense()
         priors = self.priors_batch(log_beliefs, actions, edge_log_factor, rotations_rad)
-        estimates = self.correct_batch(priors, self.measure_resampled(segments))
+        measured = self.with_stripes(self.measure_resampled(segments), stripes)
+        estimates = self.correct_batch(priors, measured)
         kidnap = self.params.kidnap_p
         if limit <= 0:  # a map stepped dense throughout: nothing to hand back
             return SparseBeliefs.of_dense_rows(estimates.log_belief), estimates
