@@ -579,6 +579,9 @@ class Localizer:
     far_m: float = 0.0
     """:func:`~roomba_dsl.localize.sparse.far_cost_m` of the bank (0 on a map stepped
     dense throughout)."""
+    mark_lengths_m: tuple[FloatArray, ...] = ()
+    """For each stripe count 0..max, its states' resampled lengths, ascending (how a
+    sparse step weighs the paths off its support by the stripes read)."""
 
     @classmethod
     def build(
@@ -613,6 +616,7 @@ class Localizer:
         far_m = 0.0
         if sparse_params.max_support(len(names)) > 0:
             far_m = far_cost_m(bank, params.scale_min, params.scale_max)
+        marks = np.array([the_map.arrival_mark(n) for n in names], dtype=np.intp)
         return cls(
             names=names,
             index=MappingProxyType(index),
@@ -635,8 +639,9 @@ class Localizer:
             sparse=SparseTables.build(src, prob),
             sparse_params=sparse_params,
             far_m=far_m,
-            arrival_marks=np.array([the_map.arrival_mark(n) for n in names], dtype=np.intp),
+            arrival_marks=marks,
             mark_params=profile.marks,
+            mark_lengths_m=_lengths_by_mark(bank, marks, profile.marks.max_stripes),
         )
 
     @property
@@ -836,7 +841,9 @@ class Localizer:
             out: FloatArray = rows[trial, marks[state]]
             return out
 
-        return StateEvidence(log_factor, np.max(rows[:, present], axis=1))
+        return StateEvidence(
+            log_factor, np.max(rows[:, present], axis=1), rows, self.mark_lengths_m
+        )
 
     def with_stripes(
         self, measurements: Measurements, stripes: Sequence[int | None] | None
@@ -1341,3 +1348,11 @@ def _top(names: tuple[str, ...], p: FloatArray, k: int) -> tuple[tuple[str, floa
         candidates = np.arange(n)
     order = candidates[np.lexsort((candidates, -p[candidates]))][:k]  # ties: map order
     return tuple((names[i], float(p[i])) for i in order)
+
+
+def _lengths_by_mark(bank: ReferenceBank, marks: IntArray, most: int) -> tuple[FloatArray, ...]:
+    """Each stripe count's states' resampled lengths, ascending (empty without marks)."""
+    if not marks.any():
+        return ()
+    lengths = bank.shape_lengths_m[bank.shape_of]
+    return tuple(np.sort(lengths[marks == m]) for m in range(most + 1))

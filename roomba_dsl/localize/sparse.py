@@ -122,6 +122,12 @@ class StateEvidence:
 
     log_factor: Callable[[IntArray, IntArray], FloatArray]
     else_log: FloatArray
+    class_log: FloatArray | None = None
+    """``(K, C)``: the factor is one of C values, by the state's class (a mark's count);
+    with :attr:`class_lengths_m` the floor is estimated class by class, not at
+    ``else_log`` (a bound that would weigh every path off the support as a match)."""
+    class_lengths_m: tuple[FloatArray, ...] = ()
+    """Each class's states' resampled lengths, ascending (its share of a length band)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -475,7 +481,8 @@ def evidence_on_rows(evidence: StateEvidence | None, rows: IntArray) -> StateEvi
     def on_rows(trial: IntArray, state: IntArray) -> FloatArray:
         return outer(rows[trial], state)
 
-    return StateEvidence(on_rows, evidence.else_log[rows])
+    class_log = None if evidence.class_log is None else evidence.class_log[rows]
+    return StateEvidence(on_rows, evidence.else_log[rows], class_log, evidence.class_lengths_m)
 
 
 def _constant(values: npt.ArrayLike, dtype: type) -> npt.NDArray[Any]:
@@ -670,6 +677,42 @@ def _costs(
     return out
 
 
+def _off_support_log(
+    first: IntArray,
+    end: IntArray,
+    n: int,
+    band_lik: FloatArray,
+    floor_lik: float,
+) -> FloatArray:
+    """Log of the summed likelihood of ``n`` paths of which ``end - first`` are in the
+    length band (at the band's likelihood) and the rest at the floor's."""
+    n_band = end - first
+    with np.errstate(divide="ignore"):  # an empty band or rest adds nothing
+        out: FloatArray = np.logaddexp(np.log(n_band) + band_lik, np.log(n - n_band) + floor_lik)
+    return out
+
+
+def _off_support_by_class(
+    evidence: StateEvidence,
+    model: FilterModel,
+    seg_length: FloatArray,
+    band_lik: FloatArray,
+    floor_lik: float,
+) -> FloatArray:
+    """:func:`_off_support_log` class by class, each class's share weighed by its factor."""
+    assert evidence.class_log is not None
+    terms = []
+    for c, lengths in enumerate(evidence.class_lengths_m):
+        if not lengths.shape[0]:
+            continue
+        first = np.searchsorted(lengths, model.scale_min * seg_length, side="left")
+        end = np.searchsorted(lengths, model.scale_max * seg_length, side="right")
+        share = _off_support_log(first, end, lengths.shape[0], band_lik, floor_lik)
+        terms.append(evidence.class_log[:, c] + share)
+    out: FloatArray = np.logaddexp.reduce(np.stack(terms), axis=0)
+    return out
+
+
 def _probe_shapes(bank: ReferenceBank, first: IntArray, end: IntArray) -> IntArray:
     """``(K, PROBES)`` shapes of paths evenly spaced through each row's slice
     ``[first, end)`` of the paths in order of length (a sample of the band, each
@@ -720,13 +763,13 @@ def _correct(
     # the rest at the floor's
     # (The support's own paths in the band are counted too: |S'| more paths at the
     # floor's prior, a few times eps / N each; it errs towards a heavier floor.)
-    n_band = end - first
-    n_rest = n - n_band
     peak = pred.peak
-    log_else = (np.log(pred.spread) + peak) + np.logaddexp(
-        np.log(n_band) + band_lik, np.log(n_rest) + floor_lik
-    )
-    if evidence is not None:
+    log_else = (np.log(pred.spread) + peak) + _off_support_log(first, end, n, band_lik, floor_lik)
+    if evidence is not None and evidence.class_log is not None:
+        log_else = (np.log(pred.spread) + peak) + _off_support_by_class(
+            evidence, model, seg_length, band_lik, floor_lik
+        )
+    elif evidence is not None:
         log_else = log_else + evidence.else_log
     joint = (np.log(pred.prior) + at(peak)) + log_lik
     # -- correct ---------------------------------------------------------------------
