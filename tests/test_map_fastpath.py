@@ -121,7 +121,8 @@ def test_without_jsonschema_rs_validate_says_the_same(tmp_path: Path, grid_bytes
         assert done.returncode == 1, done.stderr
         outputs.append(json.loads(done.stdout))
     assert outputs[0] == outputs[1]
-    assert [d["code"] for d in outputs[0]] == ["M201"]
+    # The grid is valid (its stations may warn, W501); the broken map is M201.
+    assert [d["code"] for d in outputs[0] if d["severity"] == "error"] == ["M201"]
 
 
 # -- hypothesis: plain lines mixed with everything YAML 1.1 reads its own way ----------
