@@ -6,9 +6,9 @@ import argparse
 import json
 import math
 import os
-import sys
 from typing import TYPE_CHECKING, Any
 
+from roomba_dsl.cli.progress import Progress
 from roomba_dsl.errors import UsageError
 
 if TYPE_CHECKING:
@@ -72,9 +72,9 @@ def _calibrate(args: argparse.Namespace) -> int:
     trips = [
         (file, [(s.action, s.samples) for s in read_trip(file).segments]) for file in args.trips
     ]
-    progress = _Progress()
+    progress = Progress()
     try:
-        result = calibrate(the_map, base, trips, prior_strength=prior, progress=progress)
+        result = calibrate(the_map, base, trips, prior_strength=prior, progress=progress.em_step)
     finally:
         progress.done()
     note = (
@@ -133,24 +133,6 @@ def _check_outputs(args: argparse.Namespace) -> None:
                 f"{args.out if new == out else inputs[new]}",
                 hint="write a new file (or add --in-place to replace MAP itself)",
             )
-
-
-class _Progress:
-    """The EM's steps on stderr, when stderr is a terminal."""
-
-    def __init__(self) -> None:
-        self.enabled = sys.stderr.isatty()
-        self.shown = False
-
-    def __call__(self, step: int, log_likelihood: float) -> None:
-        if self.enabled:
-            self.shown = True
-            sys.stderr.write(f"\rEM step {step}: log-likelihood {log_likelihood:,.1f}   ")
-            sys.stderr.flush()
-
-    def done(self) -> None:
-        if self.shown:
-            sys.stderr.write("\n")
 
 
 def _print(args: argparse.Namespace, map_name: str, paths: int, result: Calibration) -> None:

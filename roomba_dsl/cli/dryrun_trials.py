@@ -8,11 +8,10 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
-import sys
-import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+from roomba_dsl.cli.progress import Progress
 from roomba_dsl.errors import UsageError
 
 if TYPE_CHECKING:
@@ -31,33 +30,10 @@ def require_cluster() -> None:
         )
 
 
-class Progress:
-    """A progress bar on stderr, when stderr is a terminal."""
-
-    def __init__(self) -> None:
-        self.enabled = sys.stderr.isatty()
-        self.last = 0.0
-        self.start = time.monotonic()
-
-    def __call__(self, done: int, total: int) -> None:
-        now = time.monotonic()
-        if not self.enabled or (now - self.last < 0.1 and done < total):
-            return
-        self.last = now
-        width = 30
-        filled = int(width * done / total)
-        rate = done / max(now - self.start, 1e-9)
-        sys.stderr.write(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} trials ({rate:.0f}/s)"
-        )
-        if done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-
 def monte_carlo(args: argparse.Namespace, runs: Sequence[tuple[str, DryRun]]) -> int:
     """Run ``args.trials`` trials of each mission, print what ran; 0, or 130 after Ctrl-C."""
     progress = Progress()
+    bar = progress.trials
     if args.cluster:
         from roomba_dsl.execute.cluster import sweep_on_cluster
 
@@ -66,16 +42,15 @@ def monte_carlo(args: argparse.Namespace, runs: Sequence[tuple[str, DryRun]]) ->
             runs,
             args.trials,
             args.seed,
-            progress,
+            bar,
             connect_timeout_s=args.connect_timeout,
         )
     else:
         from roomba_dsl.execute.sweep import sweep_here
 
-        done = sweep_here(runs, args.trials, args.seed, progress)
+        done = sweep_here(runs, args.trials, args.seed, bar)
     complete = len(done) == len(runs) and all(part.complete for part in done)
-    if progress.enabled and not complete:
-        sys.stderr.write("\n")
+    progress.done()  # the bar of an interrupted sweep
     if args.plot:  # one mission only (checked before the trials)
         from roomba_dsl.viz.trip_plot import plot_histogram
 
