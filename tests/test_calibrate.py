@@ -20,7 +20,9 @@ from roomba_dsl.localize.reliabilities import TURNS
 from roomba_dsl.localize.triplog import LogSegment, write_trip_log
 from roomba_dsl.map.load import load_map
 from roomba_dsl.map.model import Map
-from tests.calibration_trips import PROFILE, TRUE_TABLE, walks, with_table
+from roomba_dsl.sim.foreign_floor import ForeignFloor
+from roomba_dsl.sim.world import NoiseWorld
+from tests.calibration_trips import PROFILE, TRUE_TABLE, walks, with_table, world_walks
 from tests.conftest import DATA, MAPS
 
 INVALID = sorted((DATA / "calibrate" / "invalid").glob("*.jsonl"))
@@ -61,6 +63,45 @@ def test_without_measurable_rotations_the_spread_is_kept(paper_map: Map) -> None
     values = [result.after.tau_m, result.after.gate_m, result.after.turn_floor]
     assert all(math.isfinite(v) and v > 0 for v in values)
     assert np.all(np.isfinite(result.table))
+
+
+@pytest.mark.parametrize("world", [ForeignFloor(), NoiseWorld()], ids=["foreign", "noise"])
+def test_the_marks_reading_errors_are_recovered_from_the_logs_stripes(
+    world: ForeignFloor | NoiseWorld,
+) -> None:
+    """The foreign floor reads marks worse than the profile says (it was not tuned on):
+    calibrate finds its rates; on the profile's own floor it keeps the profile's."""
+    the_map = load_map(str(MAPS / "marked.yaml"))
+    logs = world_walks(world, the_map, 30, 40)
+    result = calibrate(the_map, PROFILE, [trip for trip, _ in logs])
+    if isinstance(world, ForeignFloor):
+        truth = (world.mark_miss_p, world.mark_miscount_p, world.mark_false_p)
+    else:
+        truth = tuple(getattr(PROFILE.marks, f.key) for f in result.marks.figures)
+    for f, true in zip(result.marks.figures, truth, strict=True):
+        assert abs(f.estimate - true) < 3 * f.sd, f
+        assert abs(getattr(result.after.marks, f.key) - true) < 3 * f.sd, f
+        assert f.readings > 300
+    differs = {f.key for f in result.marks.figures if f.differs}
+    if isinstance(world, ForeignFloor):
+        assert {"miss_p", "miscount_p"} <= differs  # three times the profile's: plain to see
+    else:
+        assert not differs  # the profile's own floor keeps the profile's rates
+    # Marks are evidence for the smoother too: every arrival read is counted once.
+    read = sum(s is not None for (_, _, stripes), _ in logs for s in stripes)
+    assert result.expectation.mark_counts.sum() == pytest.approx(read)
+
+
+def test_logs_without_a_marked_arrival_keep_the_profiles_rates(paper_map: Map) -> None:
+    logs = walks(paper_map, paper_map, 4, 30)
+    # A robot that reads marks on an unmarked floor: 0 at every arrival.
+    trips = [(n, segments, [0] * len(segments)) for n, segments, _ in logs]
+    result = calibrate(paper_map, PROFILE, trips)
+    assert result.after.marks == PROFILE.marks
+    miss, miscount, false = result.marks.figures
+    assert miss.readings == miscount.readings == 0 and not miss.differs
+    assert false.readings == pytest.approx(120) and not false.differs
+    assert calibrate(paper_map, PROFILE, [t[:2] for t in trips]).after.marks == PROFILE.marks
 
 
 def test_every_bad_trip_is_named_at_once(paper_map: Map) -> None:
@@ -227,3 +268,27 @@ def test_bad_input_is_a_clear_error(
     assert err.startswith("error") or "error[" in err, err
     assert "internal error" not in err
     assert not (tmp_path / "p.yaml").exists()
+
+
+def test_calibrate_writes_the_marks_reading_errors_it_found(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    the_map = load_map(str(MAPS / "marked.yaml"))
+    files = []
+    for (name, segments, stripes), _ in world_walks(ForeignFloor(), the_map, 30, 40):
+        path = tmp_path / f"{name}.jsonl"
+        records = [LogSegment(a, s, stripes=k) for (a, s), k in zip(segments, stripes, strict=True)]
+        write_trip_log(str(path), records)
+        files.append(str(path))
+    out = tmp_path / "floor.yaml"
+    args = ["calibrate", "--map", str(MAPS / "marked.yaml"), *files, "--out", str(out)]
+    assert main([*args, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)["marks"]
+    fitted = load_profile(str(out)).marks
+    for key, figure in report.items():
+        assert getattr(fitted, key) == pytest.approx(figure["after"], abs=1e-6)  # 6 digits
+        assert figure["before"] == getattr(PROFILE.marks, key)
+    assert report["miss_p"]["differs"] and fitted.miss_p > 2 * PROFILE.marks.miss_p
+    assert main([*args[:-1], str(tmp_path / "again.yaml")]) == 0
+    shown = capsys.readouterr().out
+    assert "tape marks" in shown and "miss_p" in shown and "differs from the profile's" in shown

@@ -13,6 +13,7 @@ from roomba_dsl.errors import UsageError
 
 if TYPE_CHECKING:
     from roomba_dsl.localize.calibrate import Calibration, CrossroadFigure
+    from roomba_dsl.localize.mark_rates import RateFigure
     from roomba_dsl.localize.profile import RobotProfile
 
 FITTED_KEYS = ("tau_m", "gate_m", "turn_spread_deg", "turn_floor")
@@ -25,8 +26,9 @@ def register(top: Any, groups: dict[str, Any]) -> None:
         "calibrate",
         help="fit the sensing profile and turn reliabilities to a floor's trip logs",
         description="Fit the shape likelihood (tau_m, gate_m), the rotation spread "
-        "(turn_spread_deg, turn_floor) and p(turn | action) to unlabeled trip logs of "
-        "one map, by EM over the filter's forward-backward smoothing, and write the "
+        "(turn_spread_deg, turn_floor), the tape marks' reading errors (miss_p, "
+        "miscount_p, false_p, from the logs' stripes) and p(turn | action) to unlabeled "
+        "trip logs of one map, by EM over the filter's forward-backward smoothing, and write the "
         "profile (for --profile of localize, dry-run and run). Exit 0 ok, 1 a trip log "
         "or map is wrong or too short to calibrate on, 2 a file cannot be read or written.",
     )
@@ -69,9 +71,12 @@ def _calibrate(args: argparse.Namespace) -> int:
     _check_outputs(args)
     the_map = load_map(args.map)
     base = load_profile(args.profile)
-    trips = [
-        (file, [(s.action, s.samples) for s in read_trip(file).segments]) for file in args.trips
-    ]
+    trips = []
+    for file in args.trips:
+        segments = read_trip(file).segments
+        trips.append(
+            (file, [(s.action, s.samples) for s in segments], [s.stripes for s in segments])
+        )
     progress = Progress()
     try:
         result = calibrate(the_map, base, trips, prior_strength=prior, progress=progress.em_step)
@@ -95,12 +100,15 @@ def _calibrate(args: argparse.Namespace) -> int:
 
 
 def _profile_text(result: Calibration, base: RobotProfile, note: str) -> str:
+    from roomba_dsl.localize.mark_rates import RATES
     from roomba_dsl.localize.profile import profile_text
 
     comments = {
         ("localization", key): f"was {getattr(result.before, key):.6g}" for key in FITTED_KEYS
     }
-    keep = [("localization", key) for key in FITTED_KEYS]
+    for f in result.marks.figures:
+        comments["marks", f.key] = f"was {f.profile:.6g}" if f.differs else _mark_reason(f)
+    keep = [("localization", key) for key in FITTED_KEYS] + [("marks", k) for k in RATES]
     return profile_text(result.profile(base), keep=keep, comments=comments, header=[note])
 
 
@@ -147,6 +155,7 @@ def _print(args: argparse.Namespace, map_name: str, paths: int, result: Calibrat
         f"-> {result.log_likelihood_after:,.1f} ({gain:+.3f} per crossroad)"
     )
     _print_sensing(result)
+    _print_marks(result)
     _print_table(result)
     _print_crossroads(result.figures)
     print(f"\nwrote {args.out}")
@@ -165,6 +174,25 @@ def _print_sensing(result: Calibration) -> None:
             f"  {key:<15} {getattr(result.before, key):>8.4g} {getattr(result.after, key):>8.4g}"
             + (f"   ({'; '.join(notes)})" if notes else "")
         )
+
+
+def _print_marks(result: Calibration) -> None:
+    """The reading rates: each estimate, what it rests on and what the profile got."""
+    print(f"\n{'tape marks':<17} {'start':>8} {'fitted':>8}   estimate ± sd, from readings")
+    for f in result.marks.figures:
+        print(
+            f"  {f.key:<15} {f.profile:>8.4g} {f.written:>8.4g}   "
+            f"{f.estimate:.4f}±{f.sd:.4f}, {f.events:.0f} of {f.readings:.0f} "
+            f"{f.decided_by}: {_mark_reason(f)}"
+        )
+
+
+def _mark_reason(f: RateFigure) -> str:
+    if f.differs:
+        return "differs from the profile's"
+    if f.readings < 1:
+        return "kept: none in the logs"
+    return "kept: agrees with the profile's"
 
 
 def _print_table(result: Calibration) -> None:
@@ -233,6 +261,18 @@ def _to_json(args: argparse.Namespace, map_name: str, result: Calibration) -> di
             "after": {k: round(getattr(result.after, k), 6) for k in FITTED_KEYS},
             "rotation_fitted": result.rotation_fitted,
             "at_bounds": list(result.at_bounds),
+        },
+        "marks": {
+            f.key: {
+                "before": f.profile,
+                "after": round(f.written, 6),
+                "estimate": round(f.estimate, 6),
+                "sd": round(f.sd, 6),
+                "readings": round(f.readings, 3),
+                "errors": round(f.events, 3),
+                "differs": f.differs,
+            }
+            for f in result.marks.figures
         },
         "table": {
             action.word: {

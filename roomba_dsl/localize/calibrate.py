@@ -2,15 +2,16 @@
 
 Stage: beside the filter (:mod:`roomba_dsl.localize.bayes`), over whole trips. Input: a
 map, the robot profile to start from, and trip logs (the commanded action and the
-odometry of each segment; no truth); output: a :class:`Calibration`: the shape
-likelihood's scale and floor (``tau_m``, ``gate_m``), the rotation spread and floor
-(``turn_spread_deg``, ``turn_floor``), p(turn | action) for the whole map and per
-crossroad with the crossings each figure rests on, and the log-likelihood before and
-after. Pure (numpy).
+odometry of each segment, and the tape mark read at its end where one was; no truth);
+output: a :class:`Calibration`: the shape likelihood's scale and floor (``tau_m``,
+``gate_m``), the rotation spread and floor (``turn_spread_deg``, ``turn_floor``), the
+marks' reading errors (``miss_p``, ``miscount_p``, ``false_p``), p(turn | action) for
+the whole map and per crossroad with the crossings each figure rests on, and the
+log-likelihood before and after. Pure (numpy).
 
 **EM** over the filter's model (:mod:`roomba_dsl.localize.smoother`: its transitions,
-turn evidence and shape likelihood, the latter scaled so that tau and the gate have a
-likelihood at all). E-step: forward-backward smoothing of every trip, giving each
+turn evidence, stripe readings and shape likelihood, the latter scaled so that tau and
+the gate have a likelihood at all). E-step: forward-backward smoothing of every trip, giving each
 segment's belief over directed paths and each crossroad's posterior over (arrived on,
 left on). M-step:
 
@@ -23,7 +24,14 @@ left on). M-step:
   posterior under its smoothed belief (golden section on log tau, then on the gate,
   taking the lowest gate as good as the best);
 - ``turn_spread_deg`` and ``turn_floor``: one EM step of the normal-plus-uniform
-  mixture on the rotation errors, weighted by the pair posteriors.
+  mixture on the rotation errors, weighted by the pair posteriors;
+- the tape marks' ``miss_p``, ``miscount_p``, ``false_p``
+  (:mod:`roomba_dsl.localize.mark_rates`): the expected arrivals by (the smoothed
+  path's ``Map.arrival_mark``, the count read), split over the reading model's cases,
+  with a weak prior toward the profile's rates. The readings are also evidence in the
+  E-step, as in the filter. The profile gets a rate's estimate only where the readings
+  reject its own value (likelihood ratio): logs without a marked arrival, or that did
+  not read marks, keep the profile's rates exactly.
 
 It stops when an iteration gains less than ``tolerance`` per crossroad. Then each
 crossroad and action gets a column of its own in the new map only where it rests on
@@ -39,7 +47,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from statistics import NormalDist
 
 import numpy as np
@@ -47,6 +55,7 @@ import numpy.typing as npt
 
 from roomba_dsl.errors import TripLogError
 from roomba_dsl.localize.bayes import ACTIONS, normalize_rows
+from roomba_dsl.localize.mark_rates import RATES, MarkFit, fit_mark_rates
 from roomba_dsl.localize.profile import RobotProfile, profile_from_values
 from roomba_dsl.localize.reliabilities import (
     TURNS,
@@ -64,8 +73,10 @@ from roomba_dsl.map.model import Action, Map, ReliabilityTable, Turn
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.intp]
 
-TripInput = tuple[str, Sequence[tuple[Action | None, FloatArray]]]
-"""A trip to calibrate on: where it came from (named in errors) and its segments."""
+Segments = Sequence[tuple[Action | None, FloatArray]]
+TripInput = tuple[str, Segments] | tuple[str, Segments, Sequence[int | None]]
+"""A trip to calibrate on: where it came from (named in errors), its segments, and
+optionally the tape mark read at the end of each (None: not read)."""
 
 MIN_SEGMENTS = 2
 """A trip log needs a crossroad between two segments to say anything about turns."""
@@ -122,6 +133,9 @@ class Calibration:
     after: Sensing
     rotation_fitted: bool
     """False: too few rotations were measured; the spread and floor are the start's."""
+    marks: MarkFit
+    """The reading rates' last fit: each estimate, the readings it rests on and whether
+    the profile gets it (``after.marks`` is what it gets)."""
     at_bounds: tuple[str, ...]
     """The sensing keys the fit left at a bound of their range (see the bounds)."""
     table: FloatArray
@@ -184,14 +198,13 @@ def calibrate(
     """
     smoother = Smoother.build(the_map, profile)
     evidence = measure_trips(smoother, trips)
-    start = Model(
-        Sensing.of(profile.localization), Reliabilities.of_map(the_map, smoother.layout.crossroads)
-    )
+    start = Model(Sensing.of(profile), Reliabilities.of_map(the_map, smoother.layout.crossroads))
     crossroads = sum(e.size - 1 for e in evidence)
     model = start
     history: list[float] = []
     fit: TableFit | None = None
     rotation_fitted = False
+    marks: MarkFit | None = None
     for _ in range(max_iterations):
         expectation = smoother.expect(model, evidence)
         gain = expectation.log_likelihood - history[-1] if history else math.inf
@@ -200,20 +213,21 @@ def calibrate(
             progress(len(history), expectation.log_likelihood)
         if abs(gain) < tolerance * crossroads:
             break
-        model, fit, rotation_fitted = _maximize(
+        model, fit, rotation_fitted, marks = _maximize(
             smoother, model, start, expectation, evidence, prior_strength
         )
-    if fit is None:  # pragma: no cover - max_iterations < 1
+    if fit is None or marks is None:  # pragma: no cover - max_iterations < 1
         raise ValueError("max_iterations must be at least 1")
     fit, figures = _decide(smoother.layout, expectation, model, start, prior_strength)
     written = _written(smoother.layout, fit, figures)
-    final = Model(model.sensing, written)
+    final = Model(replace(model.sensing, marks=marks.written()), written)
     after = smoother.expect(final, evidence)
     _check_finite(model.sensing, fit)
     return Calibration(
         before=start.sensing,
-        after=model.sensing,
+        after=final.sensing,
         rotation_fitted=rotation_fitted,
+        marks=marks,
         at_bounds=_at_bounds(model.sensing),
         table=fit.reliabilities.table,
         table_sd=fit.table_sd,
@@ -241,7 +255,8 @@ def measure_trips(smoother: Smoother, trips: Sequence[TripInput]) -> tuple[TripE
     """
     problems: list[str] = []
     out: list[TripEvidence] = []
-    for source, segments in trips:
+    for trip in trips:
+        source, segments = trip[0], trip[1]
         if len(segments) < MIN_SEGMENTS:
             problems.append(
                 f"{source}: {len(segments)} segment{'' if len(segments) == 1 else 's'}; "
@@ -250,14 +265,14 @@ def measure_trips(smoother: Smoother, trips: Sequence[TripInput]) -> tuple[TripE
                 "crossroad between two segments)"
             )
             continue
-        evidence = smoother.evidence(source, segments)
+        evidence = smoother.evidence(source, segments, trip[2] if len(trip) == 3 else None)
         problem = _mismatch(smoother, evidence)
         if problem:
             problems.append(problem)
         out.append(evidence)
     crossroads = sum(e.size - 1 for e in out)
     if not problems and crossroads < MIN_CROSSROADS:
-        names = ", ".join(source for source, _ in trips)
+        names = ", ".join(trip[0] for trip in trips)
         problems.append(
             f"{names}: {crossroads} crossroads between segments in all; calibrate "
             f"needs at least {MIN_CROSSROADS} (more trip logs, or longer ones)"
@@ -287,7 +302,7 @@ def _maximize(
     expectation: Expectation,
     evidence: Sequence[TripEvidence],
     prior_strength: float,
-) -> tuple[Model, TableFit, bool]:
+) -> tuple[Model, TableFit, bool, MarkFit]:
     fit = fit_reliabilities(
         smoother.layout,
         expectation.turn_counts,
@@ -299,7 +314,9 @@ def _maximize(
     spread, floor, fitted = fit_rotation(
         model.sensing, expectation.rotation_error_rad, expectation.rotation_weight
     )
-    return Model(Sensing(tau, gate, spread, floor), fit.reliabilities), fit, fitted
+    marks = fit_mark_rates(expectation.mark_counts, model.sensing.marks, start.sensing.marks)
+    sensing = Sensing(tau, gate, spread, floor, marks.marks)
+    return Model(sensing, fit.reliabilities), fit, fitted, marks
 
 
 def fit_shape(
@@ -507,8 +524,8 @@ def _check_finite(sensing: Sensing, fit: TableFit) -> None:
     values = {
         key: getattr(sensing, key) for key in ("tau_m", "gate_m", "turn_spread_deg", "turn_floor")
     }
-    if not (
-        all(math.isfinite(v) for v in values.values()) and np.all(np.isfinite(fit.reliabilities.at))
-    ):
+    rates = {key: getattr(sensing.marks, key) for key in RATES}
+    finite = all(math.isfinite(v) for v in [*values.values(), *rates.values()])
+    if not (finite and np.all(np.isfinite(fit.reliabilities.at))):
         raise ValueError(f"calibration produced a non-finite value: {sensing}")
-    profile_from_values("calibrated", {"localization": values})  # its range checks
+    profile_from_values("calibrated", {"localization": values, "marks": rates})  # range checks

@@ -19,6 +19,7 @@ tape) must lower the true place's belief, not rule it out.
 from __future__ import annotations
 
 import functools
+from enum import Enum
 
 import numpy as np
 import numpy.typing as npt
@@ -38,18 +39,48 @@ def stripe_probabilities(params: MarkParams) -> FloatArray:
     return _table(params).copy()
 
 
+class Reading(Enum):
+    """What happened when an arrival was read: the cases of the reading model."""
+
+    CLEAN = "clean"
+    """No mark, read 0."""
+    FALSE = "false"
+    """No mark, read 1 (``false_p``)."""
+    MISS = "miss"
+    """A mark not seen at all, read 0 (``miss_p``)."""
+    RIGHT = "right"
+    """A mark seen and counted right."""
+    MISCOUNT = "miscount"
+    """A mark seen and read one stripe more or one fewer (``miscount_p``)."""
+
+
+def stripe_event_probabilities(params: MarkParams) -> dict[Reading, FloatArray]:
+    """p(case, read | true) for each case, as :func:`stripe_probabilities` tables that
+    sum to it: what calibration splits its expected (true, read) counts by to refit
+    the three rates."""
+    return {reading: table.copy() for reading, table in _events(params).items()}
+
+
 @functools.cache
-def _table(params: MarkParams) -> FloatArray:
+def _events(params: MarkParams) -> dict[Reading, FloatArray]:
     most = params.max_stripes
-    table = np.zeros((most + 1, most + 1))
-    table[0, 0] = 1.0 - params.false_p
-    table[0, 1] = params.false_p
+    out = {reading: np.zeros((most + 1, most + 1)) for reading in Reading}
+    out[Reading.CLEAN][0, 0] = 1.0 - params.false_p
+    out[Reading.FALSE][0, 1] = params.false_p
     seen = 1.0 - params.miss_p
     for true in range(1, most + 1):
-        table[true, 0] += params.miss_p
-        table[true, true] += seen * (1.0 - params.miscount_p)
-        table[true, true - 1] += seen * params.miscount_p / 2
-        table[true, min(true + 1, most)] += seen * params.miscount_p / 2
+        out[Reading.MISS][true, 0] = params.miss_p
+        out[Reading.RIGHT][true, true] = seen * (1.0 - params.miscount_p)
+        out[Reading.MISCOUNT][true, true - 1] += seen * params.miscount_p / 2
+        out[Reading.MISCOUNT][true, min(true + 1, most)] += seen * params.miscount_p / 2
+    for table in out.values():
+        table.setflags(write=False)
+    return out
+
+
+@functools.cache
+def _table(params: MarkParams) -> FloatArray:
+    table: FloatArray = np.sum(np.stack(list(_events(params).values())), axis=0)
     table.setflags(write=False)
     return table
 

@@ -45,7 +45,8 @@ from roomba_dsl.localize.bayes import (
     predict_rows,
     uniform,
 )
-from roomba_dsl.localize.profile import LocalizationParams, RobotProfile
+from roomba_dsl.localize.marks import stripe_log_likelihood
+from roomba_dsl.localize.profile import MarkParams, RobotProfile
 from roomba_dsl.localize.reliabilities import TURNS, ExitLayout, Reliabilities
 from roomba_dsl.localize.shape import Resampled, log_likelihoods
 from roomba_dsl.localize.turns import RotationLikelihood, TurnGeometry, trip_rotations
@@ -66,10 +67,15 @@ class Sensing:
     gate_m: float
     turn_spread_deg: float
     turn_floor: float
+    marks: MarkParams
+    """How tape marks read (calibration fits ``miss_p``, ``miscount_p``, ``false_p``)."""
 
     @classmethod
-    def of(cls, params: LocalizationParams) -> Sensing:
-        return cls(params.tau_m, params.gate_m, params.turn_spread_deg, params.turn_floor)
+    def of(cls, profile: RobotProfile) -> Sensing:
+        params = profile.localization
+        return cls(
+            params.tau_m, params.gate_m, params.turn_spread_deg, params.turn_floor, profile.marks
+        )
 
     def applied(self, profile: RobotProfile) -> RobotProfile:
         """``profile`` with these values."""
@@ -80,7 +86,7 @@ class Sensing:
             turn_spread_deg=self.turn_spread_deg,
             turn_floor=self.turn_floor,
         )
-        return replace(profile, localization=params)
+        return replace(profile, localization=params, marks=self.marks)
 
     @property
     def rotation(self) -> RotationLikelihood:
@@ -106,6 +112,8 @@ class TripEvidence:
     """(K, U) J of each segment against each distinct shape of the bank."""
     rotations_rad: FloatArray
     """(K,) the rotation measured where each segment began; NaN where it cannot be."""
+    stripes: IntArray
+    """(K,) the tape mark read at the crossroad each segment reached; -1: not read."""
 
     @property
     def size(self) -> int:
@@ -127,6 +135,10 @@ class Expectation:
     """(M,) measured minus nominal rotation of each (crossroad, arrival, departure) ..."""
     rotation_weight: FloatArray
     """(M,) ... and its pair posterior."""
+    mark_counts: FloatArray
+    """(S + 1, S + 1) expected arrivals read, by the arrival's true stripe count (rows,
+    ``Map.arrival_mark`` of the smoothed path) and the count read (columns, clipped to
+    the ``max_stripes`` S of the model)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,6 +169,8 @@ class Smoother:
     layout: ExitLayout
     shape_onehot: FloatArray
     """(N, U) 1 where directed path ``i`` has bank shape ``u``."""
+    arrival_marks: IntArray
+    """(N,) the stripes seen arriving on each directed path (0: no mark)."""
 
     @classmethod
     def build(cls, the_map: Map, profile: RobotProfile) -> Smoother:
@@ -166,16 +180,31 @@ class Smoother:
         shape_of = localizer.bank.shape_of
         onehot = np.zeros((len(names), int(shape_of.max()) + 1))
         onehot[np.arange(len(names)), shape_of] = 1.0
-        return cls(the_map, localizer, TurnGeometry.build(the_map, names), layout, onehot)
+        marks = np.array([the_map.arrival_mark(name) for name in names], dtype=np.intp)
+        geometry = TurnGeometry.build(the_map, names)
+        return cls(the_map, localizer, geometry, layout, onehot, marks)
 
     @property
     def crossroads(self) -> tuple[str, ...]:
         return self.localizer.crossroads
 
     def evidence(
-        self, source: str, segments: Sequence[tuple[Action | None, FloatArray]]
+        self,
+        source: str,
+        segments: Sequence[tuple[Action | None, FloatArray]],
+        stripes: Sequence[int | None] | None = None,
     ) -> TripEvidence:
-        """What a trip's segments say, measured once (J per shape, rotations)."""
+        """What a trip's segments say, measured once (J per shape, rotations, and the
+        tape mark read at the end of each, ``stripes``: None where none was read).
+
+        Raises:
+            ValueError: not one reading per segment.
+        """
+        if stripes is not None and len(stripes) != len(segments):
+            raise ValueError("one stripe reading (or None) per segment")
+        read = (
+            [-1] * len(segments) if stripes is None else [-1 if k is None else k for k in stripes]
+        )
         points = self.localizer.bank.points
         parts = [Resampled.of(s[None, :, 1], s[None, :, 2], points) for _, s in segments]
         costs = self.localizer.measure_resampled(Resampled.concatenate(parts)).shape_costs_m
@@ -185,6 +214,7 @@ class Smoother:
             actions=np.array([-1 if a is None else ACTIONS.index(a) for a, _ in segments]),
             shape_costs_m=costs,
             rotations_rad=np.array([math.nan if r is None else r for r in rotations]),
+            stripes=np.array(read, dtype=np.intp),
         )
 
     def tables(self, reliabilities: Reliabilities) -> _Tables:
@@ -209,6 +239,34 @@ class Smoother:
         scaled: FloatArray = (per_shape - totals[:, None] + log_n)[:, self.localizer.bank.shape_of]
         return scaled
 
+    def stripe_terms(self, marks: MarkParams, evidence: TripEvidence) -> FloatArray:
+        """(K, N) log p(the mark read | arriving on each path); 0 where none was read."""
+        truth = np.minimum(self.arrival_marks, marks.max_stripes)
+        by_read = np.stack(
+            [stripe_log_likelihood(k, truth, marks) for k in range(marks.max_stripes + 1)]
+        )
+        read = evidence.stripes
+        terms: FloatArray = np.where(
+            (read >= 0)[:, None], by_read[np.clip(read, 0, marks.max_stripes)], 0.0
+        )
+        return terms
+
+    def mark_counts(
+        self, marks: MarkParams, trips: Sequence[TripEvidence], smoothed: Sequence[FloatArray]
+    ) -> FloatArray:
+        """Expected arrivals by (true stripes, stripes read) under the smoothed beliefs."""
+        most = marks.max_stripes
+        onehot = np.zeros((self.localizer.size, most + 1))
+        onehot[np.arange(self.localizer.size), np.minimum(self.arrival_marks, most)] = 1.0
+        counts = np.zeros((most + 1, most + 1))
+        for e, p in zip(trips, smoothed, strict=True):
+            read = np.flatnonzero(e.stripes >= 0)
+            if read.size:
+                truth = p[read] @ onehot  # (readings, most + 1)
+                columns = np.minimum(e.stripes[read], most)
+                np.add.at(counts.T, columns, truth)
+        return counts
+
     def expect(self, model: Model, trips: Sequence[TripEvidence]) -> Expectation:
         """The E-step: scaled forward-backward over every trip at once."""
         steps = self._steps(model, trips)
@@ -220,13 +278,15 @@ class Smoother:
         per_trip = log_c.sum(axis=0) - LOG_2PI * measured.sum(axis=0)
         n = self.localizer.size
         smoothed = np.exp(normalize_rows((alpha + beta).reshape(-1, n))[0]).reshape(alpha.shape)
+        beliefs = tuple(smoothed[: e.size, k] for k, e in enumerate(trips))
         return Expectation(
             log_likelihood=float(per_trip.sum()),
             trip_log_likelihood=per_trip,
-            smoothed=tuple(smoothed[: e.size, k] for k, e in enumerate(trips)),
+            smoothed=beliefs,
             turn_counts=counts.reshape(n, len(ACTIONS), len(TURNS)),
             rotation_error_rad=errors,
             rotation_weight=weights,
+            mark_counts=self.mark_counts(model.sensing.marks, trips, beliefs),
         )
 
     def filtered(self, model: Model, trips: Sequence[TripEvidence]) -> tuple[FloatArray, ...]:
@@ -238,16 +298,17 @@ class Smoother:
     def _steps(self, model: Model, trips: Sequence[TripEvidence]) -> _Steps:
         lengths = np.array([e.size for e in trips])
         steps, n = int(lengths.max()), self.localizer.size
-        shape = np.zeros((steps, len(trips), n))
+        emit = np.zeros((steps, len(trips), n))
         actions = np.full((steps, len(trips)), -1, dtype=np.intp)
         rotations = np.full((steps, len(trips)), math.nan)
         for k, e in enumerate(trips):
-            shape[: e.size, k] = self.scaled_shape(model.sensing, e)
+            emit[: e.size, k] = self.scaled_shape(model.sensing, e)
+            emit[: e.size, k] += self.stripe_terms(model.sensing.marks, e)
             actions[: e.size, k] = e.actions
             rotations[: e.size, k] = e.rotations_rad
         return _Steps(
             self.tables(model.reliabilities),
-            shape,
+            emit,
             actions,
             rotations,
             lengths,
@@ -266,8 +327,9 @@ class _Steps:
     (``(T, K, ...)``; a trip's steps past its length are padding)."""
 
     tables: _Tables
-    shape: FloatArray
-    """(T, K, N) scaled shape log-likelihoods."""
+    emit: FloatArray
+    """(T, K, N) each segment's evidence: scaled shape log-likelihoods plus the stripe
+    reading's log-likelihood where a mark was read."""
     actions: IntArray
     rotations: FloatArray
     lengths: IntArray
@@ -295,25 +357,25 @@ class _Steps:
 
     def forward(self) -> tuple[FloatArray, FloatArray]:
         """Normalised forward beliefs ``(T, K, N)`` (logs) and each step's log normaliser."""
-        steps, trips, n = self.shape.shape
+        steps, trips, n = self.emit.shape
         alpha = np.full((steps, trips, n), -math.inf)
         log_c = np.zeros((steps, trips))
-        alpha[0], log_c[0] = normalize_rows(uniform(n)[None, :] + self.shape[0])
+        alpha[0], log_c[0] = normalize_rows(uniform(n)[None, :] + self.emit[0])
         for t in range(1, steps):
             rows = np.flatnonzero(self.lengths > t)
             src, prob = self.step(t, rows)
             prior = predict_rows(alpha[t - 1, rows], src, prob, self.kidnap_p)
-            alpha[t, rows], log_c[t, rows] = normalize_rows(prior + self.shape[t, rows])
+            alpha[t, rows], log_c[t, rows] = normalize_rows(prior + self.emit[t, rows])
         return alpha, log_c
 
     def backward(self, log_c: FloatArray) -> FloatArray:
         """Backward messages ``(T, K, N)`` (logs), scaled by the forward normalisers."""
-        steps, trips, n = self.shape.shape
+        steps, trips, n = self.emit.shape
         beta = np.zeros((steps, trips, n))
         for t in range(steps - 1, 0, -1):
             rows = np.flatnonzero(self.lengths > t)
             src, prob = self.step(t, rows)
-            ahead = self.shape[t, rows] + beta[t, rows]
+            ahead = self.emit[t, rows] + beta[t, rows]
             peak = np.max(ahead, axis=1)
             v = np.exp(ahead - peak[:, None])
             # The reverse tables list each state's sources: scatter back onto them.
@@ -332,7 +394,7 @@ class _Steps:
         """Pair posteriors over the real transitions (the kidnap share left out), as
         ``(N * A * T,)`` expected counts by (arrival, action, turn), and the rotation
         errors of measured crossroads with their weights."""
-        steps, _, n = self.shape.shape
+        steps, _, n = self.emit.shape
         cells = len(ACTIONS) * len(TURNS)
         counts = np.zeros(n * cells)
         errors: list[FloatArray] = []
@@ -343,7 +405,7 @@ class _Steps:
             src, prob = self.step(t, rows)
             a = self.actions[t, rows]
             before = np.take_along_axis(alpha[t - 1, rows], src.reshape(rows.size, -1), axis=1)
-            after = self.shape[t, rows] + beta[t, rows] - log_c[t, rows][:, None]
+            after = self.emit[t, rows] + beta[t, rows] - log_c[t, rows][:, None]
             with np.errstate(divide="ignore"):  # padding has probability 0
                 log_xi = before.reshape(src.shape) + np.log(prob) + after[:, :, None]
             xi = np.exp(log_xi + keep_real)
