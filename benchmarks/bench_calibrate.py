@@ -3,7 +3,8 @@
 For each world (``noise``: the project's model, sim/noise.py, the default profile's
 source; ``foreign``: sim/foreign_floor.py, written apart and fitted to nothing) and map
 (maps/paper.yaml; the paper map with lookalike loops, as benchmarks/bench_worlds.py
-builds it; maps/warehouse.yaml; a generated 6x6 grid):
+builds it; maps/warehouse.yaml; a generated 6x6 grid; maps/marked.yaml, the paper map
+with tape marks, where each world also reads marks with its own errors):
 
 1. The floor's true turn reliabilities are not the map's: :data:`TRUE_TABLE` everywhere
    (the map says the paper's Table 1), and on the warehouse one crossroad, A3, whose
@@ -14,19 +15,22 @@ builds it; maps/warehouse.yaml; a generated 6x6 grid):
    starting from the default profile and the map's table.
 4. Checks: the largest |fitted - true| / sd over the map's table, and how many of its
    16 figures are within 2 sd (over ``--repeats`` calibrations on other seeds); A3's
-   column of its own (and none elsewhere); the fitted sensing values.
+   column of its own (and none elsewhere); the fitted sensing values; on a marked map
+   the reading rates (miss_p, miscount_p, false_p) fitted from the logs' stripes against
+   the world's own (noise: the profile's; foreign: 6 %, 5 %, 1 %), in sds of the fit.
 5. Held out (other seeds): the filter (bayes.Localizer, as `localize` runs it, which
    applies no turn evidence yet) with the default profile and map, and with the
    calibrated profile and map; and the calibrated model's own forward pass, which adds
    the turn evidence. Argmax accuracy and mean p(true path) from the second crossroad
-   on, uniform start, on the paper's Table 3 drive (paper and lookalike maps) and on
+   on, uniform start, on the paper's Table 3 drive (paper, lookalike, marked) and on
    random walks with mis-turns drawn from the truth (every map).
 
 Target (issue 12): on the foreign world after calibrate, argmax accuracy >= 0.97 from
 the second crossroad on, on the Table 3 drive with lookalike loops.
 
     .venv/bin/python benchmarks/bench_calibrate.py [--trips 40] [--repeats 2] [--steps 50]
-        [--held-out 100] [--worlds noise,foreign] [--maps paper,lookalike,warehouse,grid6x6]
+        [--held-out 100] [--worlds noise,foreign]
+        [--maps paper,lookalike,warehouse,grid6x6,marked]
 """
 
 from __future__ import annotations
@@ -50,6 +54,7 @@ from roomba_dsl.localize.triplog import LogSegment, write_trip_log
 from roomba_dsl.map.generate import generate_grid
 from roomba_dsl.map.load import load_map, map_from_document
 from roomba_dsl.map.model import Map
+from roomba_dsl.sim.foreign_floor import ForeignFloor
 from roomba_dsl.sim.synthetic import actions_for_route, random_walk
 from roomba_dsl.sim.world import OdometryWorld, drive_route
 
@@ -73,6 +78,7 @@ def maps() -> dict[str, Map]:
         "lookalike": lookalike_map(),
         "warehouse": load_map(str(ROOT / "maps" / "warehouse.yaml")),
         "grid6x6": map_from_document(generate_grid(6, 6, seed=3), "grid-6x6"),
+        "marked": load_map(str(ROOT / "maps" / "marked.yaml")),
     }
 
 
@@ -102,9 +108,15 @@ def walks(
         rng = np.random.default_rng(seed + k)
         route, actions = random_walk(truth, names[int(rng.integers(len(names)))], steps, rng)
         trip, _ = drive_route(world, the_map, route, actions, rng, profile)
-        segments = [(s.action, s.samples) for s in trip.segments]
-        out.append(((f"walk-{seed + k}", segments), route))
+        out.append((trip_input(f"walk-{seed + k}", trip.segments), route))
     return out
+
+
+def trip_input(source: str, segments: Sequence[LogSegment]) -> TripInput:
+    """A driven trip as calibrate takes it, with the marks read (a marked map's only)."""
+    pairs = [(s.action, s.samples) for s in segments]
+    stripes = [s.stripes for s in segments]
+    return (source, pairs, stripes) if any(k is not None for k in stripes) else (source, pairs)
 
 
 def table3(
@@ -115,8 +127,7 @@ def table3(
     for k in range(trips):
         rng = np.random.default_rng(seed + k)
         trip, _ = drive_route(world, the_map, TABLE3_PATHS, actions, rng, profile)
-        segments = [(s.action, s.samples) for s in trip.segments]
-        out.append(((f"table3-{seed + k}", segments), TABLE3_PATHS))
+        out.append((trip_input(f"table3-{seed + k}", trip.segments), TABLE3_PATHS))
     return out
 
 
@@ -141,8 +152,8 @@ def cal_names(the_map: Map) -> tuple[str, ...]:
 def filter_beliefs(the_map: Map, profile: RobotProfile, trips: Sequence[TripInput]):
     loc = Localizer.build(the_map, profile)
     return [
-        np.array([loc.probabilities(e.log_belief) for e in run_trip(loc, segments)])
-        for _, segments in trips
+        np.array([loc.probabilities(e.log_belief) for e in run_trip(loc, trip[1])])
+        for trip in trips
     ], loc.names
 
 
@@ -182,6 +193,25 @@ def odd_check(name: str, cal: Calibration) -> str:
     )
 
 
+def true_rates(world: OdometryWorld, profile: RobotProfile) -> tuple[float, float, float]:
+    """The world's own reading errors (miss, miscount, false): what calibrate must find."""
+    if isinstance(world, ForeignFloor):
+        return world.mark_miss_p, world.mark_miscount_p, world.mark_false_p
+    return profile.marks.miss_p, profile.marks.miscount_p, profile.marks.false_p
+
+
+def marks_check(world: OdometryWorld, profile: RobotProfile, cal: Calibration) -> str:
+    """Each reading rate: the estimate ± sd against the truth, and what was written."""
+    cells = []
+    for f, true in zip(cal.marks.figures, true_rates(world, profile), strict=True):
+        z = abs(f.estimate - true) / f.sd
+        cells.append(
+            f"{f.key} {f.estimate:.4f}±{f.sd:.4f} (true {true:.4f}, {z:.1f} sd; "
+            f"wrote {f.written:.4f}, {f.readings:.0f} readings)"
+        )
+    return "\n     marks vs truth: " + "; ".join(cells)
+
+
 def run_one(args, world_name: str, map_name: str, the_map: Map, profile: RobotProfile) -> bool:
     world = WORLDS[world_name]
     truth = truth_of(map_name, the_map)
@@ -208,12 +238,13 @@ def run_one(args, world_name: str, map_name: str, the_map: Map, profile: RobotPr
             + (f" ({'; '.join(cal.at_bounds)})" if cal.at_bounds else "")
             + f"\n     table vs truth: {good}/16 within 2 sd, largest |error|/sd {worst:.2f}; "
             + odd_check(map_name, cal)
+            + (marks_check(world, profile, cal) if the_map.arrival_marks else "")
         )
     if args.repeats > 1:
         print(f"   all calibrations: {within}/{cells} figures within 2 sd of the truth")
     held = walks(world, the_map, truth, profile, args.held_out // 4, args.steps, HELD_OUT_SEED)
     rows = [("random walks", held)]
-    if map_name in ("paper", "lookalike"):
+    if map_name in ("paper", "lookalike", "marked"):
         drives = table3(world, the_map, profile, args.held_out, HELD_OUT_SEED)
         rows.insert(0, ("Table 3 drive", drives))
     met = True
@@ -231,9 +262,11 @@ def run_one(args, world_name: str, map_name: str, the_map: Map, profile: RobotPr
 
 def write_logs(folder: str, world: str, map_name: str, logs: list) -> None:
     os.makedirs(folder, exist_ok=True)
-    for (source, segments), _ in logs:
-        path = os.path.join(folder, f"{world}-{map_name}-{source}.jsonl")
-        write_trip_log(path, [LogSegment(action, samples) for action, samples in segments])
+    for trip, _ in logs:
+        path = os.path.join(folder, f"{world}-{map_name}-{trip[0]}.jsonl")
+        stripes = trip[2] if len(trip) == 3 else [None] * len(trip[1])
+        records = [LogSegment(a, s, stripes=k) for (a, s), k in zip(trip[1], stripes, strict=True)]
+        write_trip_log(path, records)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -243,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=50, help="segments per log")
     parser.add_argument("--held-out", type=int, default=100, help="held-out Table 3 drives")
     parser.add_argument("--worlds", default="noise,foreign")
-    parser.add_argument("--maps", default="paper,lookalike,warehouse,grid6x6")
+    parser.add_argument("--maps", default="paper,lookalike,warehouse,grid6x6,marked")
     parser.add_argument("--trips-out", metavar="DIR", help="also write the calibration logs")
     args = parser.parse_args(argv)
     print(
