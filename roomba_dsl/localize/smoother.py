@@ -2,10 +2,11 @@
 
 Stage: the E-step of :mod:`roomba_dsl.localize.calibrate`, beside the filter
 (:mod:`roomba_dsl.localize.bayes`). Input: a map, a robot profile, trips (the commanded
-action and the odometry of each segment; no truth) and a :class:`Model` (sensing
-values and reliabilities); output: an :class:`Expectation`: the data's log-likelihood,
-each segment's smoothed belief over directed paths, the expected counts of (arrival,
-action, real turn) and the rotation errors with their weights. Pure (numpy).
+action and the odometry of each segment, the tape mark read at its end where one was;
+no truth) and a :class:`Model` (sensing values and reliabilities); output: an
+:class:`Expectation`: the data's log-likelihood, each segment's smoothed belief over
+directed paths, the expected counts of (arrival, action, real turn), the rotation
+errors with their weights and the expected (true mark, read) counts. Pure (numpy).
 
 The model is the filter's:
 
@@ -16,6 +17,8 @@ The model is the filter's:
 - turn evidence (:mod:`roomba_dsl.localize.turns`): at a crossroad whose rotation was
   measured, each transition is weighted by p(rotation | arrived on p, left on q); a
   kidnapped move by the uniform 1 / 2 pi;
+- stripe evidence (:func:`~roomba_dsl.localize.marks.stripe_log_likelihood`): where a
+  segment's log records the mark read, p(read | ``Map.arrival_mark`` of each path);
 - shape evidence (:func:`~roomba_dsl.localize.shape.log_likelihoods` of each segment's
   J). That likelihood is not a density of the segment, so it enters as a *scaled
   likelihood* (as hybrid HMMs use a classifier's output): normalised over the directed
