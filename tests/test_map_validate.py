@@ -12,13 +12,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from roomba_dsl.cli import main
-from roomba_dsl.errors import MapError
+from roomba_dsl.errors import MapError, Severity
 from roomba_dsl.map import load as load_module
 from roomba_dsl.map.load import load_map, load_map_bytes, validate_map
 from tests.conftest import DATA, MAPS, assert_expected_diagnostics
 
 INVALID = sorted((DATA / "maps" / "invalid").glob("*.yaml"))
 SHIPPED = sorted(MAPS.glob("*.yaml"))
+WARNINGS = sorted((DATA / "maps" / "warnings").glob("*.yaml"))
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
@@ -29,6 +30,30 @@ def test_every_shipped_map_is_valid(path: Path) -> None:
 @pytest.mark.parametrize("path", INVALID, ids=lambda p: p.name)
 def test_invalid_map_gives_its_diagnostics(path: Path) -> None:
     assert_expected_diagnostics(validate_map(str(path)), path.with_suffix(".expected"))
+
+
+@pytest.mark.parametrize("path", WARNINGS, ids=lambda p: p.name)
+def test_a_map_with_warnings_loads_and_validate_shows_them(
+    path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    diagnostics = validate_map(str(path))
+    assert_expected_diagnostics(diagnostics, path.with_suffix(".expected"))
+    assert {d.severity for d in diagnostics} == {Severity.WARNING}
+    load_map(str(path))  # a warning does not stop the map
+    assert main(["validate", str(path)]) == 0
+    err = capsys.readouterr().err
+    assert "warning[W" in err and "hint: " in err
+
+
+def test_warnings_folder_covers_every_warning_code() -> None:
+    documented = set(re.findall(r"W\d{3}", load_module.__doc__ or ""))
+    covered = {
+        line.split()[0]
+        for path in WARNINGS
+        for line in path.with_suffix(".expected").read_text().splitlines()
+        if line
+    }
+    assert documented and documented <= covered, sorted(documented - covered)
 
 
 def test_invalid_folder_covers_every_diagnostic_code() -> None:

@@ -28,10 +28,10 @@ from roomba_dsl.robot.controller import EventKind
 from roomba_dsl.robot.oi import OIMode
 from roomba_dsl.robot.oirobot import OIRobot, RobotEvent
 from roomba_dsl.sim.device import VirtualPort, VirtualRoomba
-from roomba_dsl.sim.floor import Obstacle, WheelCommand
+from roomba_dsl.sim.floor import FloorParams, Obstacle, WheelCommand
 from roomba_dsl.sim.lockstep import lockstep_robot
 from roomba_dsl.sim.scenario import Fault, FaultKind, Scenario
-from tests.conftest import ROOT
+from tests.conftest import DATA, ROOT
 
 PROFILE = load_profile()
 BOUND_S = 120.0
@@ -282,3 +282,19 @@ def test_the_robot_reads_the_tape_marks_of_a_marked_floor() -> None:
             robot.perform(action)
     assert [(p, world.arrival_mark(p or "")) for p, _ in read] == read
     assert {count for _, count in read} == {0, 1, 2, 3}
+
+
+@pytest.mark.parametrize("taped", [True, False], ids=["taped", "untaped"])
+def test_a_mark_at_a_crossroad_the_robot_cannot_see_is_read_only_on_a_taped_floor(
+    taped: bool,
+) -> None:
+    """What validate's W201 says: the bend E's mark (b1, 2 stripes) is read where the
+    floor has E's stubs; without them the robot takes E as a corner and drives on, and
+    the next crossroad it stops at (T, up its stem) reads its own mark (1), not E's."""
+    world = load_map(str(DATA / "maps" / "warnings" / "W201-unseen-marks.yaml"))
+    floor = FloorParams() if taped else FloorParams(mark_length_m=0.0)
+    robot, _ = lockstep_robot(world, "T:E", PROFILE, Scenario(floor=floor), max_segment_s=BOUND_S)
+    with robot:
+        segment = robot.drive_to_crossroad()
+    assert segment.end is SegmentEnd.CROSSROAD
+    assert (segment.true_path, segment.stripes) == (("b1", 2) if taped else ("g1", 1))

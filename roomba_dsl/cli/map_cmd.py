@@ -9,7 +9,7 @@ from typing import Any
 
 from roomba_dsl.cli.args import OUTPUT_FILE, SEED, GridSize
 from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
-from roomba_dsl.errors import Diagnostic, UsageError
+from roomba_dsl.errors import Diagnostic, Severity, UsageError
 from roomba_dsl.fileio import write_text_atomic
 from roomba_dsl.map.load import load_map, validate_map
 from roomba_dsl.map.model import Turn
@@ -79,18 +79,17 @@ def _validate(args: argparse.Namespace) -> int:
         if not args.json:
             if diags:
                 print_diagnostics(diags)
-            else:
-                print(f"{file}: ok")
+            if not any(d.severity is Severity.ERROR for d in diags):
+                print(f"{file}: ok" + (" (with warnings)" if diags else ""))
     if args.json:
         print(diagnostics_json(every))
     if unreadable:
         return 2
-    if every:
-        if not args.json:
-            files = len({d.span.file for d in every if d.span})
-            print(f"{len(every)} problem(s) in {files} file(s)", file=sys.stderr)
-        return 1
-    return 0
+    errors = [d for d in every if d.severity is Severity.ERROR]
+    if errors and not args.json:
+        files = len({d.span.file for d in errors if d.span})
+        print(f"{len(errors)} problem(s) in {files} file(s)", file=sys.stderr)
+    return 1 if errors else 0  # warnings alone: the maps load
 
 
 _SCHEMAS = {

@@ -20,6 +20,10 @@ Semantic codes:
     M217 the marks at the two ends of a path overlap (the path is too short for both)
     M218 a mark needs more room than its path has (its stripes, and clear floor before them)
 
+Warnings (the map loads; :func:`validate_map` reports them):
+    W201 a tape mark on an arrival the line follower does not stop at without crossroad
+         stubs (a dead end, a bend, a straight crossroad, a T-junction met along its bar)
+
 A mark is checked against a :class:`~roomba_dsl.map.model.StripeLayout` (the profile's
 ``marks`` geometry; by default the packaged Roomba 521's).
 """
@@ -32,7 +36,7 @@ import os
 from collections.abc import Iterable, Mapping
 from typing import TYPE_CHECKING, Any
 
-from roomba_dsl.errors import Diagnostic, MapError, RoombaDslError, Span, did_you_mean
+from roomba_dsl.errors import Diagnostic, MapError, RoombaDslError, Severity, Span, did_you_mean
 from roomba_dsl.fileio import read_input_bytes
 from roomba_dsl.map.fastpath import fast_document
 from roomba_dsl.map.model import (
@@ -79,20 +83,35 @@ def load_map(file: str, stripes: StripeLayout = DEFAULT_STRIPES) -> Map:
 
 def load_map_bytes(file: str, data: bytes, stripes: StripeLayout = DEFAULT_STRIPES) -> Map:
     """Like :func:`load_map` for bytes already read (``file`` names them in diagnostics)."""
-    # The fast path reads a plainly laid out, schema-valid file without YAML nodes; any
-    # problem it or the checks meet is found again, with spans, by the exact pass.
+    return _load_bytes(file, data, stripes)[0]
+
+
+def _load_bytes(
+    file: str, data: bytes, stripes: StripeLayout
+) -> tuple[Map, tuple[Diagnostic, ...]]:
+    """The map and its warnings. The fast path reads a plainly laid out, schema-valid
+    file without YAML nodes; any problem it or the checks meet (a warning too) is found
+    again, with spans, by the exact pass."""
     document = fast_document(data)
     if document is not None:
+        checker = _Checker(Located(file, document, {}, {}), stripes)
         try:
-            return _Checker(Located(file, document, {}, {}), stripes).build()
+            built = checker.build()
         except MapError:
             pass
-    return load_map_exact(file, data, stripes)
+        else:
+            if not checker.warnings:
+                return built, ()
+    return _exact(file, data, stripes)
 
 
 def load_map_exact(file: str, data: bytes, stripes: StripeLayout = DEFAULT_STRIPES) -> Map:
     """The exact located pass alone: what the fast path falls back to (same Map, and
     the diagnostics, with spans). For tests and benchmarks."""
+    return _exact(file, data, stripes)[0]
+
+
+def _exact(file: str, data: bytes, stripes: StripeLayout) -> tuple[Map, tuple[Diagnostic, ...]]:
     from roomba_dsl.map.schema import check_schema  # jsonschema: the fast path needs none
 
     located, diagnostics = load_yaml(file, data)
@@ -101,7 +120,8 @@ def load_map_exact(file: str, data: bytes, stripes: StripeLayout = DEFAULT_STRIP
     diagnostics = check_schema(located)
     if diagnostics:
         raise MapError(diagnostics)
-    return _Checker(located, stripes).build()
+    checker = _Checker(located, stripes)
+    return checker.build(), tuple(checker.warnings)
 
 
 def map_from_document(
@@ -118,16 +138,17 @@ def map_from_document(
 
 
 def validate_map(file: str, stripes: StripeLayout = DEFAULT_STRIPES) -> list[Diagnostic]:
-    """Every problem of the map file as diagnostics (empty when it is valid).
+    """Every problem of the map file as diagnostics (empty when it is valid): its
+    errors, or, where it loads, its warnings.
 
     Raises:
         UsageError: the file cannot be read at all.
     """
+    data = read_input_bytes(file, "map file", limit=MAX_BYTES + 1)
     try:
-        load_map(file, stripes)
+        return list(_load_bytes(file, data, stripes)[1])
     except MapError as exc:
         return list(exc.diagnostics)
-    return []
 
 
 class _Checker:
@@ -138,6 +159,10 @@ class _Checker:
         self.stripes = stripes
         self.doc: dict[str, Any] = located.value
         self.diags: list[Diagnostic] = []
+        self.warnings: list[Diagnostic] = []
+        """Found once the map is built (it answers what they ask); they do not stop it."""
+        self.mark_spots: dict[str, KeyPath] = {}
+        """Where each marked directed path's mark is written."""
         self.links: list[tuple[str, str]] = []
         """The two crossroads of each path whose ends name known crossroads, kept even
         when a branch is taken twice (M202): they still say what is joined."""
@@ -183,6 +208,7 @@ class _Checker:
         self._reverse_transitions(built)
         if self.diags:
             raise MapError(self.diags)
+        self._unseen_marks(built)
         return built
 
     # -- topology ----------------------------------------------------------------
@@ -522,7 +548,29 @@ class _Checker:
                     marks[dname] = int(raw[side])
                     where[dname] = at
         self._mark_room(paths, geometry, marks, where)
+        self.mark_spots = where
         return marks
+
+    def _unseen_marks(self, built: Map) -> None:
+        """W201: a mark where the robot does not stop (on an untaped floor) is never read."""
+        for dname, count in sorted(built.arrival_marks.items()):
+            if built.arrival_seen(dname):
+                continue
+            end = built.directed_paths[dname].arrives
+            shape = built.crossroad_shape(end.crossroad)
+            where = shape.kind.value + (" met along its bar" if shape.stem else "")
+            self.warnings.append(
+                Diagnostic(
+                    "W201",
+                    f"{dname}: the line follower does not stop at {end.crossroad} ({where}) "
+                    "unless the floor there is taped with crossroad stubs, so this mark of "
+                    f"{count} stripe{'' if count == 1 else 's'} is read only on a taped floor",
+                    self.loc.span(self.mark_spots[dname]),
+                    f"tape the stubs at {end.crossroad} (docs/robot.md, crossroad marks), "
+                    "or lay the mark before a crossroad the robot stops at",
+                    Severity.WARNING,
+                )
+            )
 
     def _readable(self, owner: str, count: int, at: KeyPath) -> bool:
         most = self.stripes.max_stripes

@@ -159,6 +159,16 @@ class CrossroadShape:
         """The turn each branch gives a robot that came in through ``came``, in order."""
         return self._turns[came._value_]
 
+    def seen_arriving_by(self, came: Branch) -> bool:
+        """Whether the paper's line follower stops here arriving through ``came`` on a
+        floor without crossroad stubs: it stops where both side sensors cross a line,
+        which a crossing gives from every side and a T-junction from its stem only
+        (along its bar it is a corner; a bend is a corner; a straight crossroad has
+        nothing across it; a dead end reads as a lost line)."""
+        if self.kind is CrossroadKind.FOUR_WAY:
+            return True
+        return self.kind is CrossroadKind.T_JUNCTION and came is self.stem
+
 
 def _shape(branches: tuple[Branch, ...]) -> CrossroadShape:
     kind = _KIND_BY_COUNT[len(branches)]
@@ -491,6 +501,12 @@ class Map:
     def arrival_mark(self, directed: str) -> int:
         """The stripes of the tape mark seen arriving on ``directed`` (0: no mark)."""
         return self.arrival_marks.get(directed, 0)
+
+    def arrival_seen(self, directed: str) -> bool:
+        """Whether the line follower stops at the end of ``directed`` on a floor without
+        crossroad stubs (:meth:`CrossroadShape.seen_arriving_by`)."""
+        end = self.directed_paths[directed].arrives
+        return self.crossroad_shape(end.crossroad).seen_arriving_by(end.branch)
 
     def departing(self, crossroad: str) -> tuple[DirectedPath, ...]:
         """Directed paths that leave ``crossroad``, in branch order E, N, W, S."""

@@ -586,9 +586,7 @@ def blind_crossroads(the_map: Map) -> tuple[BlindCrossroad, ...]:
         shape = the_map.crossroad_shape(name)
         if shape.kind is CrossroadKind.T_JUNCTION:
             along_bar = [
-                the_map.reverse_of(dp.name)  # arrives through the branch this one leaves by
-                for dp in the_map.departing(name)
-                if dp.departs.branch is not shape.stem
+                dp.name for dp in the_map.arriving(name) if not the_map.arrival_seen(dp.name)
             ]
             out.append(
                 BlindCrossroad(
