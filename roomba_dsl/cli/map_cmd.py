@@ -11,7 +11,7 @@ from roomba_dsl.cli.args import OUTPUT_FILE, SEED, GridSize
 from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
 from roomba_dsl.errors import Diagnostic, MapError, Severity, UsageError
 from roomba_dsl.fileio import read_input_bytes, write_text_atomic
-from roomba_dsl.map.load import load_map, load_map_bytes
+from roomba_dsl.map.load import load_map, load_map_with_warnings
 from roomba_dsl.map.model import Turn
 from roomba_dsl.map.yamlio import MAX_BYTES, dump_yaml
 
@@ -121,7 +121,7 @@ def _validate_one(file: str, args: argparse.Namespace) -> tuple[list[Diagnostic]
     profile = load_profile(args.profile)
     data = read_input_bytes(file, "map file", limit=MAX_BYTES + 1)
     try:
-        the_map = load_map_bytes(file, data, profile.marks.layout)
+        the_map, warnings = load_map_with_warnings(file, data, profile.marks.layout)
     except MapError as exc:
         return list(exc.diagnostics), None
     # numpy, the filter and the mission compiler only once there is a map to check.
@@ -139,9 +139,10 @@ def _validate_one(file: str, args: argparse.Namespace) -> tuple[list[Diagnostic]
 
         plan = compile_mission_file(args.mission, file).plan
         needs, span = mission_needs(plan), mission_span(plan)
-    diags = lookalike_diagnostics(
+    lookalikes = lookalike_diagnostics(
         file, data, the_map, profile, needs, strict=args.strict, anywhere_span=span
     )
+    diags = [*warnings, *lookalikes]
     proposal = proposed_marks_text(the_map, profile, needs) if args.propose_marks else None
     return diags, proposal
 
