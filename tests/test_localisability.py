@@ -34,7 +34,10 @@ MISSIONS = ROOT / "examples" / "missions"
 
 def _validate_json(*argv: str, capsys: pytest.CaptureFixture[str]) -> tuple[int, list[dict]]:
     code = main(["validate", "--json", *argv])
-    return code, json.loads(capsys.readouterr().out)
+    # Only the localisability codes: a mark at a dead end also warns W201 (read only
+    # on a floor taped with crossroad stubs), which tests/data/maps/warnings/ covers.
+    found = json.loads(capsys.readouterr().out)
+    return code, [d for d in found if not d["code"].startswith("W2")]
 
 
 @pytest.mark.parametrize("path", sorted(CASES.glob("*.yaml")), ids=lambda p: p.stem)
