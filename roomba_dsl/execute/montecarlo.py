@@ -177,7 +177,7 @@ def run_slots(
     in flight has finished."""
     pilot = sim.pilot
     turns = sim.turns or TurnModel(sim.the_map)
-    pilot_start = pilot.start(sim.plan.start)
+    pilot_start = sim.first_state()
     if sim.plan.start is None:
         slots = max(1, min(slots, MAX_BELIEF_ENTRIES // sim.localizer.size))
     table = _Slots(slots, sim.localizer.initial_sparse(sim.plan.start))

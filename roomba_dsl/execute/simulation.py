@@ -15,7 +15,7 @@ from typing import Self
 import numpy as np
 
 from roomba_dsl.execute.legs import check_open_loop, legs_from_plan, make_replanner
-from roomba_dsl.execute.pilot import Leg, Pilot, PilotConfig, Replanner
+from roomba_dsl.execute.pilot import Leg, Pilot, PilotConfig, PilotState, Replanner
 from roomba_dsl.localize.bayes import Localizer
 from roomba_dsl.localize.profile import RobotProfile
 from roomba_dsl.map.model import Map
@@ -40,6 +40,10 @@ class Simulation:
     """The robot always takes the commanded turn (odometry still drifts)."""
     turns: TurnModel | None = None
     """The map's turn model, shared by every trial (built by :meth:`prepare`)."""
+    start_state: PilotState | None = None
+    """The pilot's state before the first crossroad, its give-up budget included (built
+    by :meth:`prepare`: on a large map the budget, the policies' distribution of
+    crossroads, takes seconds, and worker processes forked after it share it)."""
 
     @classmethod
     def prepare(
@@ -63,23 +67,31 @@ class Simulation:
             check_open_loop(plan)
         if open_loop != config.open_loop:
             config = replace(config, open_loop=open_loop)
+        legs = legs_from_plan(plan, the_map)
+        replan = make_replanner(the_map)
         return cls(
             plan=plan,
             the_map=the_map,
-            legs=legs_from_plan(plan, the_map),
+            legs=legs,
             localizer=Localizer.build(the_map, profile),
-            replan=make_replanner(the_map),
+            replan=replan,
             profile=profile,
             noise=noise or NoiseModel(),
             config=config,
             perfect_turns=perfect_turns,
             turns=TurnModel(the_map),
+            start_state=Pilot(legs, the_map, replan, config).start(plan.start),
         )
 
     @property
     def pilot(self) -> Pilot:
         """What the pilot decides with (the same for every trial)."""
         return Pilot(self.legs, self.the_map, self.replan, self.config)
+
+    def first_state(self) -> PilotState:
+        """The pilot's state before the first crossroad (:attr:`start_state` once
+        prepared)."""
+        return self.start_state or self.pilot.start(self.plan.start)
 
     def true_start(self, rng: np.random.Generator) -> str:
         """Where the simulated robot really starts: the plan's start, or (``start
