@@ -165,15 +165,26 @@ class Course:
                 np.array([first.last_heading_rad]),
                 first.gain,
             )
+        # Many rows drive few courses (the same path, over and over): each distinct
+        # course is stacked once and its rows picked (a copy; the same numbers).
+        slot: dict[int, int] = {}
+        picks = [slot.setdefault(id(c), len(slot)) for c in courses]
+        distinct = list({id(c): c for c in courses}.values())
+        take = None if len(distinct) == len(courses) else np.array(picks)
+
+        def rows(values: list[FloatArray]) -> FloatArray:
+            stacked = np.array(values)
+            return stacked if take is None else stacked[take]
+
         return StackedCourse(
-            np.stack([c.ds for c in courses]),
-            np.stack([c.dth for c in courses]),
+            rows([c.ds for c in distinct]),
+            rows([c.dth for c in distinct]),
             first.rot_at,
-            np.stack([c.rot_weight for c in courses]),
-            np.stack([c.decay_step for c in courses]),
-            np.stack([c.t_rel_s for c in courses]),
-            np.array([c.first_heading_rad for c in courses]),
-            np.array([c.last_heading_rad for c in courses]),
+            rows([c.rot_weight for c in distinct]),
+            rows([c.decay_step for c in distinct]),
+            rows([c.t_rel_s for c in distinct]),
+            rows([np.array(c.first_heading_rad) for c in distinct]),
+            rows([np.array(c.last_heading_rad) for c in distinct]),
             first.gain,
         )
 
