@@ -48,15 +48,11 @@ from roomba_dsl.execute.step import Trip, crossroad
 from roomba_dsl.localize.odometry import Pose
 from roomba_dsl.localize.shape import Resampled
 from roomba_dsl.localize.sparse import SparseBelief, SparseBeliefs
-from roomba_dsl.localize.turns import (
-    ARRIVE_WINDOW_M,
-    DEPART_WINDOW_M,
-    joined,
-    window_headings_rad,
-)
+from roomba_dsl.localize.turns import crossroad_headings_rad, joined_rows
 from roomba_dsl.sim.noise import (
     Course,
     Drives,
+    FloatArray,
     NoiseDraws,
     Track,
     Tracks,
@@ -100,17 +96,14 @@ class _Trial:
     start: str
     driving: str
     trip: Trip
-    arrived: tuple[float, npt.NDArray[np.float64]] | None = None
-    """Of the segment last driven: its heading over the arrival window (NaN: too short)
-    and its last sample ``t, x, y, phi``; the rotation at the crossroad is measured from
-    it and the next segment (:func:`roomba_dsl.localize.turns.measure_rotation`)."""
 
 
 class _Slots:
     """Every slot of the lock step, one row each: the trial in it (None: empty), its
-    belief and its odometry track. The beliefs are kept as the last step left them
-    (its rows in its order, :attr:`row_of` a slot's row) and the tracks by slot; a
-    slot's three parts are only (re)set together, by :meth:`seat`."""
+    belief, its odometry track and what the next rotation needs of the segment last
+    driven. The beliefs are kept as the last step left them (its rows in its order,
+    :attr:`row_of` a slot's row), the rest by slot; a slot's parts are only (re)set
+    together, by :meth:`seat`."""
 
     def __init__(self, count: int, first: SparseBelief) -> None:
         self.trials: list[_Trial | None] = [None] * count
@@ -120,11 +113,18 @@ class _Slots:
         self.fresh = np.ones(count, dtype=bool)
         """Seated since the last step: the slot's belief is :attr:`first`."""
         self.tracks = Tracks(*(np.zeros(count) for _ in _TRACK_COLUMNS))
+        self.arrive_heading_rad = np.full(count, np.nan)
+        """Of the segment last driven: its heading over the arrival window (NaN: none
+        yet, or too short); the rotation at the crossroad is measured from it and the
+        next segment (:func:`roomba_dsl.localize.turns.measure_rotation`)."""
+        self.arrive_last = np.zeros((count, 4))
+        """... and its last sample ``t, x, y, phi``."""
 
     def seat(self, trial: _Trial) -> None:
         """Start ``trial`` in its slot: the filter's first belief, a fresh track."""
         self.trials[trial.slot] = trial
         self.fresh[trial.slot] = True
+        self.arrive_heading_rad[trial.slot] = np.nan
         for name in _TRACK_COLUMNS:
             getattr(self.tracks, name)[trial.slot] = getattr(_FRESH_TRACK, name)[0]
 
@@ -223,24 +223,20 @@ def run_slots(
             emit(ended)
 
 
-def _rotations(members: list[_Trial], drives: Drives) -> list[float | None]:
-    """Each trial's rotation at the crossroad it left (as :func:`measure_rotation` of its
-    two segments gives it), the headings of the whole group at once; each trial keeps
-    what the next rotation needs of this segment."""
-    x, y, phi = drives.x_m, drives.y_m, drives.phi_rad
-    departs = window_headings_rad(x, y, phi, DEPART_WINDOW_M, from_end=False).tolist()
-    arrives = window_headings_rad(x, y, phi, ARRIVE_WINDOW_M, from_end=True).tolist()
-    first = np.stack([drives.t_s[:, 0], x[:, 0], y[:, 0], phi[:, 0]], axis=1)
-    last = np.stack([drives.t_s[:, -1], x[:, -1], y[:, -1], phi[:, -1]], axis=1)
-    out: list[float | None] = []
-    for row, trial in enumerate(members):
-        before, after = trial.arrived, departs[row]
-        ok = before is not None and x.shape[1] >= 2 and joined(before[1], first[row])
-        if ok and before is not None and not (math.isnan(before[0]) or math.isnan(after)):
-            out.append(after - before[0])
-        else:
-            out.append(None)
-        trial.arrived = (arrives[row], last[row])
+def _rotations(table: _Slots, at: npt.NDArray[np.intp], drives: Drives) -> FloatArray:
+    """The rotation at the crossroad each of the slots ``at`` left (as
+    :func:`measure_rotation` of its two segments gives it; NaN: none), the whole group
+    at once; each slot keeps what the next rotation needs of this segment."""
+    x, y, phi, t = drives.x_m, drives.y_m, drives.phi_rad, drives.t_s
+    departs, arrives = crossroad_headings_rad(x, y, phi)
+    first = np.stack([t[:, 0], x[:, 0], y[:, 0], phi[:, 0]], axis=1)
+    before = table.arrive_heading_rad[at]
+    ok = joined_rows(table.arrive_last[at], first) & ~np.isnan(before) & ~np.isnan(departs)
+    table.arrive_heading_rad[at] = arrives
+    table.arrive_last[at] = np.stack([t[:, -1], x[:, -1], y[:, -1], phi[:, -1]], axis=1)
+    if x.shape[1] < 2:
+        ok[:] = False
+    out: FloatArray = np.where(ok, departs - before, np.nan)
     return out
 
 
@@ -256,7 +252,7 @@ def _drive_and_filter(
     localizer = sim.localizer
     running: list[_Trial] = []
     parts: list[Resampled] = []
-    rotations: list[float | None] = []
+    rotations: list[FloatArray] = []
     for members in groups.values():
         driven = [course_of(trial.driving) for trial in members]
         draws = NoiseDraws.empty(driven[0], len(members))
@@ -266,7 +262,7 @@ def _drive_and_filter(
         stacked = Course.stack(driven)
         drives = drive_courses(stacked, table.tracks_at(at), draws, sim.profile, sim.noise)
         table.move(at, drives.tracks)
-        rotations.extend(_rotations(members, drives))
+        rotations.append(_rotations(table, at, drives))
         parts.append(Resampled.of(drives.x_m, drives.y_m, localizer.bank.points))
         running.extend(members)
     rows = np.array([trial.slot for trial in running])
@@ -275,7 +271,7 @@ def _drive_and_filter(
         table.beliefs_at(rows),
         actions,
         Resampled.concatenate(parts),
-        rotations_rad=rotations,
+        rotations_rad=[None if math.isnan(r) else r for r in np.concatenate(rotations).tolist()],
     )
     table.store(rows, estimates.beliefs)
     state_i, p_state, crossroad_i, p_crossroad = localizer.best_sparse(estimates.beliefs)

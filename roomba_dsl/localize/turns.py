@@ -83,16 +83,42 @@ def window_headings_rad(
     """:func:`odometry_heading_rad` of K drives of n samples at once, ``(K, n)`` arrays;
     ``(K,)``, NaN where a drive covers too little of the window. Row by row, the same
     numbers as one drive alone."""
-    steps = np.hypot(np.diff(x_m, axis=1), np.diff(y_m, axis=1))
-    arc = np.concatenate([np.zeros((steps.shape[0], 1)), np.cumsum(steps, axis=1)], axis=1)
+    arc, phi = _arc_and_phi(x_m, y_m, phi_rad)
     if from_end:
         arc = arc[:, -1:] - arc
+    return _window_mean(arc, phi, window_m)
+
+
+def crossroad_headings_rad(
+    x_m: FloatArray, y_m: FloatArray, phi_rad: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`window_headings_rad` of K drives over both windows a rotation is measured
+    with: the departure's (:data:`DEPART_WINDOW_M` from the start) and the arrival's
+    (:data:`ARRIVE_WINDOW_M` back from the end), the arc lengths computed once. The
+    same numbers as the two calls."""
+    arc, phi = _arc_and_phi(x_m, y_m, phi_rad)
+    departs = _window_mean(arc, phi, DEPART_WINDOW_M)
+    arrives = _window_mean(arc[:, -1:] - arc, phi, ARRIVE_WINDOW_M)
+    return departs, arrives
+
+
+def _arc_and_phi(
+    x_m: FloatArray, y_m: FloatArray, phi_rad: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Each sample's arc length from the first, and each step's mean ``phi``."""
+    steps = np.hypot(np.diff(x_m, axis=1), np.diff(y_m, axis=1))
+    arc = np.concatenate([np.zeros((steps.shape[0], 1)), np.cumsum(steps, axis=1)], axis=1)
+    return arc, 0.5 * (phi_rad[:, :-1] + phi_rad[:, 1:])
+
+
+def _window_mean(arc: FloatArray, phi: FloatArray, window_m: tuple[float, float]) -> FloatArray:
+    """The length-weighted mean of ``phi`` over ``window_m`` of ``arc`` (NaN: covered
+    too little)."""
     near, far = window_m
     # Each step's share of the window (a step's arc runs between its two samples).
     lo, hi = np.minimum(arc[:, :-1], arc[:, 1:]), np.maximum(arc[:, :-1], arc[:, 1:])
     overlap = np.clip(np.minimum(hi, far) - np.maximum(lo, near), 0.0, None)
     covered = np.add.reduce(overlap, axis=1)
-    phi = 0.5 * (phi_rad[:, :-1] + phi_rad[:, 1:])
     weighted = np.add.reduce(overlap * phi, axis=1)
     enough = covered >= MIN_COVER * (far - near)
     out: FloatArray = np.where(enough, weighted / np.where(enough, covered, 1.0), np.nan)
@@ -103,6 +129,14 @@ def joined(end: FloatArray, start: FloatArray) -> bool:
     """Do two records join: the next starts (``t, x, y, phi``) where the last ended?"""
     jump_m = math.hypot(start[1] - end[1], start[2] - end[2])
     return not (start[0] < end[0] or jump_m > MAX_GAP_M or abs(start[3] - end[3]) > MAX_GAP_RAD)
+
+
+def joined_rows(end: FloatArray, start: FloatArray) -> npt.NDArray[np.bool_]:
+    """:func:`joined` of K pairs of records at once, ``(K, 4)`` rows ``t, x, y, phi``."""
+    jump_m = np.hypot(start[:, 1] - end[:, 1], start[:, 2] - end[:, 2])
+    apart = (start[:, 0] < end[:, 0]) | (jump_m > MAX_GAP_M)
+    apart |= np.abs(start[:, 3] - end[:, 3]) > MAX_GAP_RAD
+    return ~apart
 
 
 def measure_rotation(arrived: FloatArray | None, departed: FloatArray) -> float | None:
