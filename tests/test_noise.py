@@ -11,9 +11,16 @@ import pytest
 from roomba_dsl.localize.odometry import Pose
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.localize.shape import path_length
+from roomba_dsl.localize.turns import (
+    ARRIVE_WINDOW_M,
+    DEPART_WINDOW_M,
+    crossroad_headings_rad,
+    odometry_heading_rad,
+)
 from roomba_dsl.map.model import Map
 from roomba_dsl.sim.noise import (
     DEFAULT_NOISE,
+    Course,
     NoiseDraws,
     NoiseModel,
     Track,
@@ -176,3 +183,44 @@ def test_a_batch_of_drives_is_each_drive_alone(paper_map: Map, path: str) -> Non
         )
         np.testing.assert_array_equal(drives.samples(k), alone)
         assert drives.tracks.track(k) == next_track
+
+
+def test_drives_of_different_paths_padded_together_are_each_drive_alone(paper_map: Map) -> None:
+    # The lock step drives its small groups together, padded to the longest course
+    # (paths of different lengths and corners): each row must still be the drive alone,
+    # and its arrival and departure headings the ones measured on it alone.
+    model = replace(DEFAULT_NOISE, burst_p=0.5)
+    paths = sorted(paper_map.directed_paths)
+    courses = [
+        course_for(paper_map.directed_paths[paths[k % len(paths)]].geometry, PROFILE, model)
+        for k in range(17)
+    ]
+    assert len({c.ds.shape[0] for c in courses}) > 1 and len({c.kind for c in courses}) > 2
+    state = np.random.default_rng(3)
+    tracks = [
+        Track(
+            Pose(*state.uniform(-3, 3, 2), float(state.uniform(-7, 7))),
+            t_s=float(state.uniform(0, 50)),
+            heading_rad=None if k % 4 == 0 else float(state.uniform(-4, 4)),
+            left_residual=float(state.random()),
+            right_residual=float(state.random()),
+        )
+        for k in range(len(courses))
+    ]
+    draws = NoiseDraws.ragged(courses)
+    for k, course in enumerate(courses):
+        draw_noise(draws, k, course, np.random.default_rng(200 + k), model)
+    drives = drive_courses(Course.ragged(courses), Tracks.of(tracks), draws, PROFILE, model)
+    departs, arrives = crossroad_headings_rad(drives.x_m, drives.y_m, drives.phi_rad, drives.steps)
+    for k, (course, track) in enumerate(zip(courses, tracks, strict=True)):
+        alone, next_track = drive_segment(
+            course, track, np.random.default_rng(200 + k), PROFILE, model
+        )
+        np.testing.assert_array_equal(drives.samples(k), alone)
+        assert drives.tracks.track(k) == next_track
+        for batched, window, from_end in (
+            (departs[k], DEPART_WINDOW_M, False),
+            (arrives[k], ARRIVE_WINDOW_M, True),
+        ):
+            measured = None if math.isnan(batched) else float(batched)
+            assert measured == odometry_heading_rad(alone, window, from_end=from_end)

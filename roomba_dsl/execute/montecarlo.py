@@ -223,17 +223,41 @@ def run_slots(
             emit(ended)
 
 
+SHARED_GROUP = 64
+"""Groups of fewer trials than this drive together, padded to the longest course
+(:meth:`Course.ragged`): on a grid, hundreds of kinds of a few trials each, where each
+group's own numpy calls, not its arithmetic, were the step's cost. Larger groups drive
+alone, unpadded."""
+
+
+def _batches(
+    groups: dict[tuple[int, bytes], list[_Trial]],
+) -> list[tuple[list[_Trial], bool]]:
+    """The groups that drive alone, then (flagged True) the small ones, together."""
+    out: list[tuple[list[_Trial], bool]] = []
+    shared: list[_Trial] = []
+    for members in groups.values():
+        if len(members) >= SHARED_GROUP:
+            out.append((members, False))
+        else:
+            shared.extend(members)
+    if shared:
+        out.append((shared, True))
+    return out
+
+
 def _rotations(table: _Slots, at: npt.NDArray[np.intp], drives: Drives) -> FloatArray:
     """The rotation at the crossroad each of the slots ``at`` left (as
     :func:`measure_rotation` of its two segments gives it; NaN: none), the whole group
     at once; each slot keeps what the next rotation needs of this segment."""
     x, y, phi, t = drives.x_m, drives.y_m, drives.phi_rad, drives.t_s
-    departs, arrives = crossroad_headings_rad(x, y, phi)
+    departs, arrives = crossroad_headings_rad(x, y, phi, drives.steps)
     first = np.stack([t[:, 0], x[:, 0], y[:, 0], phi[:, 0]], axis=1)
+    end = (np.arange(x.shape[0]), drives.steps if drives.steps is not None else x.shape[1] - 1)
     before = table.arrive_heading_rad[at]
     ok = joined_rows(table.arrive_last[at], first) & ~np.isnan(before) & ~np.isnan(departs)
     table.arrive_heading_rad[at] = arrives
-    table.arrive_last[at] = np.stack([t[:, -1], x[:, -1], y[:, -1], phi[:, -1]], axis=1)
+    table.arrive_last[at] = np.stack([t[end], x[end], y[end], phi[end]], axis=1)
     if x.shape[1] < 2:
         ok[:] = False
     out: FloatArray = np.where(ok, departs - before, np.nan)
@@ -253,13 +277,15 @@ def _drive_and_filter(
     running: list[_Trial] = []
     parts: list[Resampled] = []
     rotations: list[FloatArray] = []
-    for members in groups.values():
+    for members, ragged in _batches(groups):
         driven = [course_of(trial.driving) for trial in members]
-        draws = NoiseDraws.empty(driven[0], len(members))
+        if ragged:
+            draws, stacked = NoiseDraws.ragged(driven), Course.ragged(driven)
+        else:
+            draws, stacked = NoiseDraws.empty(driven[0], len(members)), Course.stack(driven)
         for row, (trial, course) in enumerate(zip(members, driven, strict=True)):
             draw_noise(draws, row, course, trial.rng, sim.noise)
         at = np.array([trial.slot for trial in members])
-        stacked = Course.stack(driven)
         drives = drive_courses(stacked, table.tracks_at(at), draws, sim.profile, sim.noise)
         table.move(at, drives.tracks)
         rotations.append(_rotations(table, at, drives))

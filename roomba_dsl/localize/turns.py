@@ -90,15 +90,26 @@ def window_headings_rad(
 
 
 def crossroad_headings_rad(
-    x_m: FloatArray, y_m: FloatArray, phi_rad: FloatArray
+    x_m: FloatArray,
+    y_m: FloatArray,
+    phi_rad: FloatArray,
+    steps: npt.NDArray[np.intp] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """:func:`window_headings_rad` of K drives over both windows a rotation is measured
     with: the departure's (:data:`DEPART_WINDOW_M` from the start) and the arrival's
     (:data:`ARRIVE_WINDOW_M` back from the end), the arc lengths computed once. The
-    same numbers as the two calls."""
+    same numbers as the two calls.
+
+    Args:
+        steps: for rows padded past their end by repeating their last sample, each
+            row's own steps (its samples: the first ``steps + 1``). Each window is then
+            summed over the row's own steps, rows of one length together, as the
+            sum's rounding depends on how many terms it has.
+    """
     arc, phi = _arc_and_phi(x_m, y_m, phi_rad)
-    departs = _window_mean(arc, phi, DEPART_WINDOW_M)
-    arrives = _window_mean(arc[:, -1:] - arc, phi, ARRIVE_WINDOW_M)
+    # Padding adds steps of no length: the arc's end is the row's own.
+    departs = _window_mean(arc, phi, DEPART_WINDOW_M, steps)
+    arrives = _window_mean(arc[:, -1:] - arc, phi, ARRIVE_WINDOW_M, steps)
     return departs, arrives
 
 
@@ -111,15 +122,28 @@ def _arc_and_phi(
     return arc, 0.5 * (phi_rad[:, :-1] + phi_rad[:, 1:])
 
 
-def _window_mean(arc: FloatArray, phi: FloatArray, window_m: tuple[float, float]) -> FloatArray:
+def _window_mean(
+    arc: FloatArray,
+    phi: FloatArray,
+    window_m: tuple[float, float],
+    steps: npt.NDArray[np.intp] | None = None,
+) -> FloatArray:
     """The length-weighted mean of ``phi`` over ``window_m`` of ``arc`` (NaN: covered
-    too little)."""
+    too little); the sums over each row's own ``steps`` where given."""
     near, far = window_m
     # Each step's share of the window (a step's arc runs between its two samples).
     lo, hi = np.minimum(arc[:, :-1], arc[:, 1:]), np.maximum(arc[:, :-1], arc[:, 1:])
     overlap = np.clip(np.minimum(hi, far) - np.maximum(lo, near), 0.0, None)
-    covered = np.add.reduce(overlap, axis=1)
-    weighted = np.add.reduce(overlap * phi, axis=1)
+    weights = overlap * phi
+    if steps is None:
+        covered = np.add.reduce(overlap, axis=1)
+        weighted = np.add.reduce(weights, axis=1)
+    else:
+        covered, weighted = np.empty(arc.shape[0]), np.empty(arc.shape[0])
+        for n in np.unique(steps).tolist():
+            rows = np.flatnonzero(steps == n)
+            covered[rows] = np.add.reduce(np.ascontiguousarray(overlap[rows, :n]), axis=1)
+            weighted[rows] = np.add.reduce(np.ascontiguousarray(weights[rows, :n]), axis=1)
     enough = covered >= MIN_COVER * (far - near)
     out: FloatArray = np.where(enough, weighted / np.where(enough, covered, 1.0), np.nan)
     return out

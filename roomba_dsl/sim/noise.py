@@ -144,6 +144,11 @@ class Course:
     (the model's wheel-diameter ratio and floor scale)."""
 
     @property
+    def noise_width(self) -> int:
+        """How many standard normals a drive of it draws (:class:`NoiseDraws`)."""
+        return int(2 * self.ds.shape[0] + self.rot_at.shape[0] + 1)
+
+    @property
     def kind(self) -> tuple[int, bytes]:
         """Courses of one kind (as many steps, rotations at the same steps) stack
         (:meth:`stack`) and drive together."""
@@ -188,11 +193,49 @@ class Course:
             first.gain,
         )
 
+    @classmethod
+    def ragged(cls, courses: Sequence[Course]) -> StackedCourse:
+        """K courses of any kinds (one noise model), one row each, padded to the
+        longest: steps of no length and no turn, rotations of no size on a spare
+        column past the end (:attr:`StackedCourse.steps` keeps each row's own count).
+        A row drives as it does alone: every operation of :func:`drive_courses` works
+        along the row and only sums from its start (a running sum), which steps of
+        nothing do not change."""
+        distinct = list({id(c): c for c in courses}.values())
+        slot = {id(c): i for i, c in enumerate(distinct)}
+        take = np.array([slot[id(c)] for c in courses])
+        longest = max(c.ds.shape[0] for c in distinct)
+        turns = max(c.rot_at.shape[0] for c in distinct)
+        ds, dth, decay = (np.zeros((len(distinct), longest)) for _ in range(3))
+        t_rel = np.empty((len(distinct), longest + 1))
+        rot_at = np.full((len(distinct), turns), longest, dtype=np.intp)
+        rot_weight = np.zeros((len(distinct), turns))
+        for row, c in enumerate(distinct):
+            n, r = c.ds.shape[0], c.rot_at.shape[0]
+            ds[row, :n], dth[row, :n], decay[row, :n] = c.ds, c.dth, c.decay_step
+            t_rel[row, : n + 1], t_rel[row, n + 1 :] = c.t_rel_s, c.t_rel_s[-1]
+            rot_at[row, :r], rot_weight[row, :r] = c.rot_at, c.rot_weight
+        return StackedCourse(
+            ds[take],
+            dth[take],
+            rot_at[take],
+            rot_weight[take],
+            decay[take],
+            t_rel[take],
+            np.array([c.first_heading_rad for c in distinct])[take],
+            np.array([c.last_heading_rad for c in distinct])[take],
+            courses[0].gain,
+            steps=np.array([c.ds.shape[0] for c in distinct])[take],
+            turns=np.array([c.rot_at.shape[0] for c in distinct])[take],
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class StackedCourse:
-    """K courses of one kind as ``(K, ...)`` rows (see :class:`Course`): what
-    :func:`drive_courses` drives when the trials drive different paths."""
+    """K courses as ``(K, ...)`` rows (see :class:`Course`): what :func:`drive_courses`
+    drives when the trials drive different paths. Of one kind (:meth:`Course.stack`),
+    or of several, padded (:meth:`Course.ragged`: then ``rot_at`` is ``(K, R)``, one
+    row each, and :attr:`steps` and :attr:`turns` are set)."""
 
     ds: FloatArray
     dth: FloatArray
@@ -203,6 +246,43 @@ class StackedCourse:
     first_heading_rad: FloatArray
     last_heading_rad: FloatArray
     gain: FloatArray
+    steps: npt.NDArray[np.intp] | None = None
+    """Padded rows: each row's own number of steps N (its samples: N + 1)."""
+    turns: npt.NDArray[np.intp] | None = None
+    """Padded rows: each row's own number of rotations R."""
+
+    def noise_columns(self, normal: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Each row's draws (:class:`NoiseDraws`) as the drive reads them: per-wheel slip
+        ``(K, 2, N)``, rotation slip ``(K, R)``, the re-acquisition offset ``(K,)``;
+        padding reads zeros (the spare last column of ragged draws)."""
+        if self.steps is None or self.turns is None:
+            return _noise_columns(normal, self.ds.shape[-1], self.rot_at.shape[0])
+        count, n = self.ds.shape
+        zero = normal.shape[1] - 1
+        steps, turns = self.steps[:, None], self.turns[:, None]
+        j = np.arange(n)[None]
+        valid = j < steps
+        at = np.concatenate([np.where(valid, j, zero), np.where(valid, j + steps, zero)], axis=1)
+        r = np.arange(self.rot_at.shape[1])[None]
+        rot = np.where(r < turns, 2 * steps + r, zero)
+        rows = np.arange(count)[:, None]
+        return (
+            normal[rows, at].reshape(count, 2, n),
+            normal[rows, rot],
+            normal[rows[:, 0], 2 * self.steps + self.turns],
+        )
+
+
+def _noise_columns(
+    normal: FloatArray, steps: int, rotations: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:meth:`StackedCourse.noise_columns` of rows of one kind: views of ``normal``."""
+    count = normal.shape[0]
+    return (
+        normal[:, : 2 * steps].reshape(count, 2, steps),
+        normal[:, 2 * steps : 2 * steps + rotations],
+        normal[:, -1],
+    )
 
 
 def prepare_course(geometry: npt.ArrayLike, model: NoiseModel, profile: RobotProfile) -> Course:
@@ -341,15 +421,24 @@ class NoiseDraws:
     @classmethod
     def empty(cls, course: Course, count: int) -> NoiseDraws:
         """Room for ``count`` drives of ``course``, to fill with :func:`draw_noise`."""
-        width = 2 * course.ds.shape[0] + course.rot_at.shape[0] + 1
+        width = course.noise_width
         return cls(np.empty((count, width)), np.full(count, -1, np.intp), np.zeros(count), [])
+
+    @classmethod
+    def ragged(cls, courses: Sequence[Course]) -> NoiseDraws:
+        """Room for a drive of each of ``courses`` (:meth:`Course.ragged`): each row as
+        wide as its course needs, then a spare column of zeros the padding reads."""
+        count = len(courses)
+        normal = np.empty((count, max(c.noise_width for c in courses) + 1))
+        normal[:, -1] = 0.0
+        return cls(normal, np.full(count, -1, np.intp), np.zeros(count), [])
 
 
 def draw_noise(
     draws: NoiseDraws, row: int, course: Course, rng: np.random.Generator, model: NoiseModel
 ) -> None:
     """Fill row ``row`` of ``draws`` from ``rng``: the one order every drive draws in."""
-    rng.standard_normal(out=draws.normal[row])
+    rng.standard_normal(out=draws.normal[row, : course.noise_width])
     if model.burst_p > 0 and rng.random() < model.burst_p:
         draws.burst_at[row] = int(rng.integers(course.ds.shape[0]))
         draws.burst_normal[row] = float(rng.standard_normal())
@@ -400,12 +489,16 @@ class Drives:
     phi_rad: FloatArray
     tracks: Tracks
     """Where each drive leaves its track, for the next segment."""
+    steps: npt.NDArray[np.intp] | None = None
+    """Padded rows (:meth:`Course.ragged`): each drive's steps N; its samples are the
+    first N + 1 of its row, the rest repeat its last."""
 
     def samples(self, k: int) -> FloatArray:
         """Drive ``k`` as :func:`drive_segment` returns it: ``(n, 4)`` rows ``t, x, y, phi``."""
-        out = np.empty((self.t_s.shape[1], 4))
+        count = self.t_s.shape[1] if self.steps is None else int(self.steps[k]) + 1
+        out = np.empty((count, 4))
         for column, values in enumerate((self.t_s, self.x_m, self.y_m, self.phi_rad)):
-            out[:, column] = values[k]
+            out[:, column] = values[k, :count]
         return out
 
 
@@ -424,9 +517,15 @@ def drive_courses(
     drive.
     """
     n = course.ds.shape[-1]
-    rotations = course.rot_at.shape[0]
-    normal = draws.normal
-    count = normal.shape[0]
+    count = draws.normal.shape[0]
+    steps = course.steps if isinstance(course, StackedCourse) else None
+    ragged = steps is not None
+    if isinstance(course, StackedCourse):
+        wheel_normal, rotation_normal, offset_normal = course.noise_columns(draws.normal)
+    else:
+        wheel_normal, rotation_normal, offset_normal = _noise_columns(
+            draws.normal, n, course.rot_at.shape[0]
+        )
     # The spot turn at the crossroad, from the heading the robot arrived with (none
     # before the first segment: NaN there, the robot already faces the path).
     heading = tracks.heading_rad
@@ -434,7 +533,7 @@ def drive_courses(
     first_turn[np.isnan(heading)] = 0.0
 
     # The line follower leaves the crossroad `offset` off the line and steers back.
-    offset = model.reacquire_heading_rad * normal[:, -1]
+    offset = model.reacquire_heading_rad * offset_normal
     dth = offset[:, None] * course.decay_step
     np.subtract(course.dth, dth, out=dth)
     dth[:, 0] += first_turn + offset
@@ -442,25 +541,35 @@ def drive_courses(
     odo = profile.odometry
     half_base = 0.5 * odo.wheel_base_m
     # True wheel travel: row 0 right, row 1 left (the true wheel base turns the robot).
+    # Padded rows have a spare last column, where their padding rotations land.
     dth *= half_base * model.wheel_base_ratio
-    wheels = np.empty((count, 2, n))
-    np.add(course.ds, dth, out=wheels[:, 0])
-    np.subtract(course.ds, dth, out=wheels[:, 1])
+    wheels = np.empty((count, 2, n + ragged))
+    np.add(course.ds, dth, out=wheels[:, 0, :n])
+    np.subtract(course.ds, dth, out=wheels[:, 1, :n])
+    if ragged:
+        wheels[:, :, n] = 0.0
     measured = wheels * course.gain
     if model.slip_variance_m > 0:
-        spread = np.abs(wheels, out=wheels)
+        spread = np.abs(wheels[:, :, :n], out=wheels[:, :, :n])
         spread *= model.slip_variance_m
         np.sqrt(spread, out=spread)
-        spread *= normal[:, : 2 * n].reshape(count, 2, n)
-        measured += spread
+        spread *= wheel_normal
+        measured[:, :, :n] += spread
     if model.turn_slip_rad > 0:
         # Every spot rotation (the crossroad turn and the tape's corners) slips in
         # proportion to its size: a quarter turn by turn_slip_rad (one sigma).
-        slip = course.rot_weight * normal[:, 2 * n : 2 * n + rotations]
-        slip[:, 0] = np.abs(first_turn) / (0.5 * math.pi) * normal[:, 2 * n]
+        slip = course.rot_weight * rotation_normal
+        slip[:, 0] = np.abs(first_turn) / (0.5 * math.pi) * rotation_normal[:, 0]
         slip *= model.turn_slip_rad * half_base
-        measured[:, 0, course.rot_at] += slip
-        measured[:, 1, course.rot_at] -= slip
+        if ragged:
+            rows = np.arange(count)[:, None]
+            measured[rows, 0, course.rot_at] += slip
+            measured[rows, 1, course.rot_at] -= slip
+        else:
+            measured[:, 0, course.rot_at] += slip
+            measured[:, 1, course.rot_at] -= slip
+    if ragged:
+        measured = measured[:, :, :n]
 
     if draws.bursts:
         burst = np.array(draws.bursts)
@@ -482,20 +591,25 @@ def drive_courses(
     t[:, 1:] += (np.abs(first_turn) * half_base / (profile.controller.turn_speed_mm_s / 1000.0))[
         :, None
     ]
+    # Where each drive ends: its last sample (padding repeats it).
+    end = np.arange(count), steps if steps is not None else np.full(count, n)
     return Drives(
         t_s=t,
         x_m=x,
         y_m=y,
         phi_rad=phi,
         tracks=Tracks(
-            x_m=x[:, -1].copy(),
-            y_m=y[:, -1].copy(),
-            phi_rad=phi[:, -1].copy(),
-            t_s=t[:, -1].copy(),
-            heading_rad=np.full(count, course.last_heading_rad),
+            x_m=x[end],
+            y_m=y[end],
+            phi_rad=phi[end],
+            t_s=t[end],
+            heading_rad=np.full(count, course.last_heading_rad)
+            if not ragged
+            else np.asarray(course.last_heading_rad, dtype=float).copy(),
             left_residual=left_res,
             right_residual=right_res,
         ),
+        steps=steps,
     )
 
 
