@@ -16,7 +16,9 @@ A sparse step, from a support ``S`` with floor ``f`` (``m_F = (N - |S|) f``)::
 What is **exact** (the dense step's numbers, given this input): the transported mass
 of the support, through the same transition table (with an optional per-edge
 log-likelihood factor, for turn evidence); the kidnap mass ``eps``, uniform; and the
-likelihood of every path in ``S'``. What is **approximate**:
+likelihood of every path in ``S'`` (with an optional per-state factor, for a tape mark's
+stripe count: :class:`StateEvidence`; off the support it is taken at its most, so the
+floor errs heavier and criterion (c) stays a bound). What is **approximate**:
 
 1. *The floor's own transport.* ``T`` applied to a uniform floor is not uniform (a
    state with more ways in gets more); it is spread uniformly, mass kept. Any single
@@ -109,6 +111,23 @@ prediction (arrays of one shape: the trial's row in the batch, the directed path
 arrived on, the one departed on). For turn evidence, ``log p(measured rotation | the
 turn from src to dst)`` as a ratio to the rotation's marginal: the floor's and the
 kidnap's mass, whose edges are not enumerated, take factor 1."""
+
+
+@dataclass(frozen=True, eq=False)
+class StateEvidence:
+    """A log-likelihood per state beside the shape's (a tape mark's stripe count), for
+    a batch of K trials: ``log_factor(trial, state)`` on the support's entries, and
+    ``else_log[k]``, the most it can be for any state off row k's support (what the
+    floor's estimate and the kidnap bound (c) are multiplied by: the safe side)."""
+
+    log_factor: Callable[[IntArray, IntArray], FloatArray]
+    else_log: FloatArray
+    class_log: FloatArray | None = None
+    """``(K, C)``: the factor is one of C values, by the state's class (a mark's count);
+    with :attr:`class_lengths_m` the floor is estimated class by class, not at
+    ``else_log`` (a bound that would weigh every path off the support as a match)."""
+    class_lengths_m: tuple[FloatArray, ...] = ()
+    """Each class's states' resampled lengths, ascending (its share of a length band)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -411,6 +430,7 @@ def sparse_step(
     codes: IntArray,
     segments: Resampled,
     edge_log_factor: EdgeLogFactor | None = None,
+    evidence: StateEvidence | None = None,
 ) -> SparseOutcome:
     """Predict, measure and correct K beliefs over their supports (module docstring).
 
@@ -418,6 +438,7 @@ def sparse_step(
         beliefs: K rows, each with a non-empty support smaller than the map.
         codes: ``(K,)`` each row's action table (``tables.stay``: no prediction).
         segments: K resampled segments, one per row.
+        evidence: more evidence per state (None: the shape's alone).
     """
     count = beliefs.count
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -426,7 +447,9 @@ def sparse_step(
         if count == 1:  # one trial: no rows to pick
             if wide[0]:
                 return SparseOutcome(_NO_ROWS, beliefs.take(_NO_ROWS), np.empty(0), wide)
-            beliefs_out, log_z, dense = _correct(bank, model, params, beliefs.size, prior, segments)
+            beliefs_out, log_z, dense = _correct(
+                bank, model, params, beliefs.size, prior, segments, evidence
+            )
             if dense[0]:
                 return SparseOutcome(_NO_ROWS, beliefs.take(_NO_ROWS), np.empty(0), dense)
             return SparseOutcome(_ONE_ROW, beliefs_out, log_z, dense)
@@ -436,7 +459,10 @@ def sparse_step(
         if wide.any():
             rows = (~wide).nonzero()[0]
             prior, segments = prior.take(rows), segments.take(rows)
-        beliefs_out, log_z, dense = _correct(bank, model, params, beliefs.size, prior, segments)
+            evidence = evidence_on_rows(evidence, rows)
+        beliefs_out, log_z, dense = _correct(
+            bank, model, params, beliefs.size, prior, segments, evidence
+        )
     fine = ~dense
     if not fine.all():
         keep = fine.nonzero()[0]
@@ -444,6 +470,19 @@ def sparse_step(
         wide[rows[dense]] = True
         rows = rows[keep]
     return SparseOutcome(rows, beliefs_out, log_z, wide)
+
+
+def evidence_on_rows(evidence: StateEvidence | None, rows: IntArray) -> StateEvidence | None:
+    """``evidence`` for a sub-batch: trial t of it is trial ``rows[t]`` of the batch."""
+    if evidence is None:
+        return None
+    outer = evidence.log_factor
+
+    def on_rows(trial: IntArray, state: IntArray) -> FloatArray:
+        return outer(rows[trial], state)
+
+    class_log = None if evidence.class_log is None else evidence.class_log[rows]
+    return StateEvidence(on_rows, evidence.else_log[rows], class_log, evidence.class_lengths_m)
 
 
 def _constant(values: npt.ArrayLike, dtype: type) -> npt.NDArray[Any]:
@@ -638,6 +677,42 @@ def _costs(
     return out
 
 
+def _off_support_log(
+    first: IntArray,
+    end: IntArray,
+    n: int,
+    band_lik: FloatArray,
+    floor_lik: float,
+) -> FloatArray:
+    """Log of the summed likelihood of ``n`` paths of which ``end - first`` are in the
+    length band (at the band's likelihood) and the rest at the floor's."""
+    n_band = end - first
+    with np.errstate(divide="ignore"):  # an empty band or rest adds nothing
+        out: FloatArray = np.logaddexp(np.log(n_band) + band_lik, np.log(n - n_band) + floor_lik)
+    return out
+
+
+def _off_support_by_class(
+    evidence: StateEvidence,
+    model: FilterModel,
+    seg_length: FloatArray,
+    band_lik: FloatArray,
+    floor_lik: float,
+) -> FloatArray:
+    """:func:`_off_support_log` class by class, each class's share weighed by its factor."""
+    assert evidence.class_log is not None
+    terms = []
+    for c, lengths in enumerate(evidence.class_lengths_m):
+        if not lengths.shape[0]:
+            continue
+        first = np.searchsorted(lengths, model.scale_min * seg_length, side="left")
+        end = np.searchsorted(lengths, model.scale_max * seg_length, side="right")
+        share = _off_support_log(first, end, lengths.shape[0], band_lik, floor_lik)
+        terms.append(evidence.class_log[:, c] + share)
+    out: FloatArray = np.logaddexp.reduce(np.stack(terms), axis=0)
+    return out
+
+
 def _probe_shapes(bank: ReferenceBank, first: IntArray, end: IntArray) -> IntArray:
     """``(K, PROBES)`` shapes of paths evenly spaced through each row's slice
     ``[first, end)`` of the paths in order of length (a sample of the band, each
@@ -659,6 +734,7 @@ def _correct(
     n: int,
     pred: _Prior,
     segments: Resampled,
+    evidence: StateEvidence | None = None,
 ) -> tuple[SparseBeliefs, FloatArray, BoolArray]:
     q, starts, counts = pred.q, pred.starts, pred.counts
     k = counts.shape[0]
@@ -678,6 +754,8 @@ def _correct(
     floor_lik = -model.gate_m / model.tau_m
     log_lik_all = np.logaddexp(costs_all * (-1.0 / model.tau_m), floor_lik)
     costs, log_lik = costs_all[: q.shape[0]], log_lik_all[: q.shape[0]]
+    if evidence is not None:  # e.g. the stripes read: exact on the support, bounded off it
+        log_lik = log_lik + evidence.log_factor(rows, q)
     # The band's mean likelihood, from the probes (log of the mean of their L).
     band_lik = np.logaddexp.reduce(log_lik_all[q.shape[0] :].reshape(k, PROBES), axis=1)
     band_lik -= math.log(PROBES)
@@ -685,12 +763,14 @@ def _correct(
     # the rest at the floor's
     # (The support's own paths in the band are counted too: |S'| more paths at the
     # floor's prior, a few times eps / N each; it errs towards a heavier floor.)
-    n_band = end - first
-    n_rest = n - n_band
     peak = pred.peak
-    log_else = (np.log(pred.spread) + peak) + np.logaddexp(
-        np.log(n_band) + band_lik, np.log(n_rest) + floor_lik
-    )
+    log_else = (np.log(pred.spread) + peak) + _off_support_log(first, end, n, band_lik, floor_lik)
+    if evidence is not None and evidence.class_log is not None:
+        log_else = (np.log(pred.spread) + peak) + _off_support_by_class(
+            evidence, model, seg_length, band_lik, floor_lik
+        )
+    elif evidence is not None:
+        log_else = log_else + evidence.else_log
     joint = (np.log(pred.prior) + at(peak)) + log_lik
     # -- correct ---------------------------------------------------------------------
     top = np.maximum.reduceat(joint, starts)
@@ -701,15 +781,17 @@ def _correct(
     else_mass = np.exp(log_else - log_z)
     # -- the criterion (module docstring, a-d) ---------------------------------------
     perfect = np.log(pred.spread_max) + peak + math.log1p(math.exp(floor_lik))
+    if evidence is not None:
+        perfect = perfect + evidence.else_log
     best_cost = np.minimum.reduceat(costs, starts)
     near = perfect >= math.log(params.kidnap_ratio) + top
     if near.any():
         rows_near = near.nonzero()[0]
         best_else = _best_elsewhere(bank, model, segments, rows_near, seg_length, best_cost)
-        near[rows_near] = (
-            np.log(pred.spread_max[rows_near]) + peak[rows_near] + best_else
-            >= math.log(params.kidnap_ratio) + top[rows_near]
-        )
+        bound = np.log(pred.spread_max[rows_near]) + peak[rows_near] + best_else
+        if evidence is not None:
+            bound = bound + evidence.else_log[rows_near]
+        near[rows_near] = bound >= math.log(params.kidnap_ratio) + top[rows_near]
     dense = (
         (else_mass > params.floor_mass) | near | (best_cost > model.gate_m) | ~np.isfinite(log_z)
     )
