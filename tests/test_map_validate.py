@@ -24,7 +24,10 @@ WARNINGS = sorted((DATA / "maps" / "warnings").glob("*.yaml"))
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
 def test_every_shipped_map_is_valid(path: Path) -> None:
-    assert validate_map(str(path)) == []
+    # The marked lookalike map lays marks at a bend and a dead end: W201 says they are
+    # read only on a floor taped with crossroad stubs (as docs/robot.md asks for).
+    found = [d.code for d in validate_map(str(path))]
+    assert found == (["W201"] * 3 if path.stem == "lookalike-marked" else [])
 
 
 @pytest.mark.parametrize("path", INVALID, ids=lambda p: p.name)
