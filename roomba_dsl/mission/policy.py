@@ -518,7 +518,12 @@ def crossroads_distribution(
     from where the one before ended), its position known at every crossroad (the
     optimum a filter can approach). Stops once the probability done reaches ``until``
     or after ``max_steps``; mass that can never finish (an unreachable goal) is missing
-    from the sum.
+    from the sum, and so is at most ``TRUNCATION * (1 - until)`` dropped to keep the
+    work small (every entry is then at most that below the exact one).
+
+    A leg ends arriving at its goal, on one of the few paths into that crossroad, so
+    each leg's distribution is computed once from each path the leg before may end on
+    (over the states that hold mass) and the legs are chained by convolution.
 
     Raises:
         ValueError: no policies, or they are of different maps.
@@ -528,95 +533,204 @@ def crossroads_distribution(
     table = policies[0].table
     if any(p.table is not table for p in policies):
         raise ValueError("the policies are of different maps")
-    moves = [_chosen_moves(p) for p in policies]
-    # mass[leg][stage] over the directed paths (None: no mass in that leg, which a
-    # long mission's legs mostly are); a leg's done stage hands on to the next.
-    mass: list[FloatArray | None] = [None] * len(policies)
-    keys: dict[tuple[int, int], IntArray] = {}
-    pmf = [_enter(policies, mass, 0, table.index[start], 1.0)]
-    done = pmf[0]
-    while done < until and len(pmf) <= max_steps:
-        finished = 0.0
-        moved: list[FloatArray | None] = [None] * len(policies)
-        for leg, here in enumerate(mass):
-            if here is not None:
-                finished += _move_leg(policies, moves[leg], here, moved, leg, keys)
-        mass = [m if m is not None and m.any() else None for m in moved]
-        pmf.append(finished)
-        done += finished
-    return np.array(pmf)
+    slack = TRUNCATION * max(0.0, 1.0 - until) / (2 * len(policies))
+    running = _Running(np.array([table.index[start]]), 0, np.ones((1, 1)))
+    for policy in policies:
+        kernels = _leg_kernels(policy, running.states, running.pmf.sum(axis=1), slack, max_steps)
+        running = running.through(kernels).trimmed(slack, max_steps)
+    total = np.zeros(max_steps + 1)
+    body = running.pmf.sum(axis=0)[: max(0, max_steps + 1 - running.offset)]
+    total[running.offset : running.offset + body.size] = body
+    done = np.flatnonzero(np.cumsum(total) >= until)
+    return total[: done[0] + 1] if done.size else total
 
 
-def _move_leg(
-    policies: Sequence[GoPolicy],
+TRUNCATION = 1e-3
+"""Share of the mass a distribution leaves out (``1 - until``) that it may also drop:
+each leg half at the far end of its own distribution, half at the two ends of the sum."""
+
+
+@dataclass(frozen=True, slots=True)
+class _Running:
+    """The legs so far: p(done after ``offset + n`` crossroads, arriving on ``states[i]``)
+    is ``pmf[i, n]``."""
+
+    states: IntArray
+    offset: int
+    pmf: FloatArray
+
+    def through(self, kernels: dict[int, dict[int, FloatArray]]) -> _Running:
+        """Then the next leg, from each state by its kernel (see :func:`_leg_kernels`)."""
+        ends: dict[int, FloatArray] = {}
+        for row, s in zip(self.pmf, self.states.tolist(), strict=True):
+            for end, kernel in kernels.get(s, {}).items():
+                part = np.convolve(row, kernel)
+                have = ends.get(end)
+                if have is None:
+                    ends[end] = part
+                else:
+                    longer, shorter = (have, part) if have.size >= part.size else (part, have)
+                    longer[: shorter.size] += shorter
+                    ends[end] = longer
+        width = max((a.size for a in ends.values()), default=1)
+        pmf = np.zeros((len(ends), width))
+        for i, a in enumerate(ends.values()):
+            pmf[i, : a.size] = a
+        return _Running(np.array(list(ends), dtype=np.intp), self.offset, pmf)
+
+    def trimmed(self, slack: float, max_steps: int) -> _Running:
+        """Without the columns past ``max_steps`` and at most ``slack`` of mass at the two
+        ends (half each), so that the next convolutions stay short."""
+        by_n = self.pmf[:, : max(0, max_steps + 1 - self.offset)].sum(axis=0)
+        if by_n.size == 0:
+            return _Running(self.states, self.offset, self.pmf[:, :0])
+        low = int(np.searchsorted(np.cumsum(by_n), 0.5 * slack, side="right"))
+        high = by_n.size - int(np.searchsorted(np.cumsum(by_n[::-1]), 0.5 * slack, side="right"))
+        low = min(low, high)
+        return _Running(self.states, self.offset + low, self.pmf[:, low:high])
+
+
+def _leg_kernels(
+    policy: GoPolicy, entries: IntArray, weights: FloatArray, slack: float, max_steps: int
+) -> dict[int, dict[int, FloatArray]]:
+    """For each ``s`` of ``entries`` and each path the leg may end on, p(it does, after
+    exactly n crossroads | it starts arriving on ``s``).
+
+    The entries' mass (``weights``, what the legs before leave there) moves together,
+    over the (entry, stage, state) keys that hold some; the leg stops when what is left
+    is within ``slack``, so an entry that holds little is followed less far.
+    """
+    kernels: dict[int, dict[int, FloatArray]] = {}
+    table, stages = policy.table, policy.done_stage
+    width = table.size + 1
+    block = stages * width
+    probs = _chosen_moves(policy)
+    stage0 = policy.advance[0, entries]
+    going = stage0 < stages
+    for s in entries[~going].tolist():
+        kernels[s] = {s: np.ones(1)}  # it starts at the goal: done at once
+    starts = entries[going]
+    keys = np.arange(starts.size) * block + stage0[going] * width + starts
+    mass = weights[going].astype(float)
+    exits: list[tuple[IntArray, IntArray, FloatArray]] = []  # (step, entry, end), mass
+    step, dropped, floor = 0, 0.0, slack * PRUNE
+    while mass.size and step < max_steps and dropped + float(mass.sum()) > slack:
+        step += 1
+        keys, mass, ended = _leg_step(policy, probs, keys, mass, starts.size)
+        exits.append((np.full(ended[0].size, step), ended[0], ended[1]))
+        small = mass < floor
+        lost = float(mass[small].sum())
+        if dropped + lost <= 0.5 * slack:  # each state's share of the tail: gone
+            dropped += lost
+            keys, mass = keys[~small], mass[~small]
+        if keys.size * DENSE_SHARE > starts.size * block:
+            dense = np.zeros(starts.size * block)
+            dense[keys] = mass
+            _dense_tail(policy, probs, dense, step, max_steps, slack - dropped, exits)
+            break
+    kernels.update(_store_exits(policy, starts, weights[going], exits))
+    return kernels
+
+
+def _dense_tail(
+    policy: GoPolicy,
     probs: FloatArray,
     mass: FloatArray,
-    moved: list[FloatArray | None],
-    leg: int,
-    cache: dict[tuple[int, int], IntArray],
-) -> float:
-    """One crossroad of leg ``leg``'s ``mass`` into ``moved``; returns the mass that
-    finished the last leg.
-
-    Each sum adds the same terms in the same order (successor, then state) as a
-    ``bincount`` over the states holding mass: over every state where that is most of
-    them (the other states add zeros), over the distinct keys where it is a few."""
-    policy = policies[leg]
+    step: int,
+    max_steps: int,
+    slack: float,
+    exits: list[tuple[IntArray, IntArray, FloatArray]],
+) -> None:
+    """The rest of a leg whose ``mass`` (entries * stages * (S + 1),) has spread over
+    much of the map: every state moves at each crossroad, by fixed keys."""
     table, stages = policy.table, policy.done_stage
+    width = table.size + 1
+    entries = mass.size // (stages * width)
     size = table.size
-    width = size + 1
-    finished = 0.0
-    target = moved[leg]
-    if target is None:
-        target = moved[leg] = np.zeros((stages, width))
-    for stage in range(stages):
-        held = int(np.count_nonzero(mass[stage, :size]))
-        if held == 0:
-            continue
-        if held * SPARSE_SHARE < size:
-            here = np.flatnonzero(mass[stage, :size])
-            weights = probs[stage][:, here] * mass[stage, here]
-            targets = table.succ[:, here]
-            after = policy.advance[stage][np.minimum(targets, size - 1)]
-            keys, where = np.unique((after * width + targets).ravel(), return_inverse=True)
-            sums = np.bincount(where.ravel(), weights=weights.ravel())
-            going = keys < stages * width
-            target.ravel()[keys[going]] += sums[going]
-            ended, ended_mass = keys[~going] - stages * width, sums[~going]
-        else:
-            weights = probs[stage][:, :size] * mass[stage, :size]
-            flat = np.bincount(
-                _move_keys(policy, stage, cache).ravel(),
-                weights=weights.ravel(),
-                minlength=(stages + 1) * width,
-            )
-            target += flat[: stages * width].reshape(stages, width)
-            ended = np.flatnonzero(flat[stages * width :])
-            ended_mass = flat[stages * width :][ended]
-        for s, p in zip(ended.tolist(), ended_mass.tolist(), strict=True):
-            if s < size and p != 0.0:
-                finished += _enter(policies, moved, leg + 1, s, p)
-    return finished
+    targets = np.concatenate([table.succ[:, :size], np.full((table.succ.shape[0], 1), size)], 1)
+    after = np.stack([policy.advance[k][np.minimum(targets, size - 1)] for k in range(stages)])
+    local = (after * width + targets[None]).transpose(0, 2, 1)  # (stages, W, K)
+    spread = (stages + 1) * width
+    keys = (np.arange(entries)[:, None, None, None] * spread + local[None]).ravel()
+    chances = probs.transpose(0, 2, 1)[None]  # (1, stages, W, K)
+    while step < max_steps and float(mass.sum()) > slack:
+        step += 1
+        weights = chances * mass.reshape(entries, stages, width, 1)
+        summed = np.bincount(keys, weights=weights.ravel(), minlength=entries * spread)
+        flat = summed.astype(float, copy=False).reshape(entries, stages + 1, width)
+        done = flat[:, stages]
+        ended = np.flatnonzero(done)
+        exits.append((np.full(ended.size, step, dtype=np.intp), ended, done.ravel()[ended]))
+        mass = np.ascontiguousarray(flat[:, :stages]).ravel()
 
 
-SPARSE_SHARE = 8
-"""A leg stage whose mass is on fewer than 1 / SPARSE_SHARE of the states is moved over
-those states alone (a sort of their keys); otherwise over every state."""
+PRUNE = 1e-4
+"""A leg's kernel drops the states holding less than this times its slack, while what it
+dropped stays within half the slack (the mass of a leg's far tail spreads thin over
+the whole map)."""
 
 
-def _move_keys(policy: GoPolicy, stage: int, cache: dict[tuple[int, int], IntArray]) -> IntArray:
-    """(K, S) where the mass on each state goes through each successor, as the flat
-    index ``stage after * (S + 1) + successor`` (kept in ``cache`` for the call)."""
-    found = cache.get((id(policy), stage))
-    if found is not None:
-        return found
-    table = policy.table
-    size = table.size
-    targets = table.succ[:, :size]
-    after = policy.advance[stage][np.minimum(targets, size - 1)]
-    keys: IntArray = after * (size + 1) + targets
-    cache[id(policy), stage] = keys
-    return keys
+def _leg_step(
+    policy: GoPolicy, probs: FloatArray, keys: IntArray, mass: FloatArray, entries: int
+) -> tuple[IntArray, FloatArray, tuple[IntArray, FloatArray]]:
+    """One crossroad of the (entry, stage, state) ``keys``' ``mass``: the keys and mass
+    still in the leg, and the (entry * (S + 1) + end, mass) that finished it."""
+    table, stages = policy.table, policy.done_stage
+    size, width = table.size, table.size + 1
+    block = stages * width
+    entry, rest = np.divmod(keys, block)
+    stage, s = np.divmod(rest, width)
+    weights = probs[stage, :, s] * mass[:, None]
+    moved = weights > 0
+    succ_all = table.succ[:, s].T
+    after = policy.advance[stage[:, None], np.minimum(succ_all, size - 1)][moved]
+    succ, weights = succ_all[moved], weights[moved]
+    entry = np.broadcast_to(entry[:, None], moved.shape)[moved]
+    ended = after >= stages
+    going = ~ended
+    new = entry[going] * block + after[going] * width + succ[going]
+    if new.size * DENSE_SHARE > entries * block:
+        flat = np.bincount(new, weights=weights[going], minlength=entries * block)
+        keys = np.flatnonzero(flat)
+        summed = flat[keys]
+    else:
+        keys, where = np.unique(new, return_inverse=True)
+        summed = np.bincount(where.ravel(), weights=weights[going], minlength=keys.size)
+    return (
+        keys,
+        summed.astype(float, copy=False),
+        (entry[ended] * width + succ[ended], weights[ended]),
+    )
+
+
+DENSE_SHARE = 8
+"""A step whose moves are more than 1 / DENSE_SHARE of the leg's keys sums them over
+every key (a bincount), fewer over the distinct ones (a sort)."""
+
+
+def _store_exits(
+    policy: GoPolicy,
+    starts: IntArray,
+    weights: FloatArray,
+    exits: list[tuple[IntArray, IntArray, FloatArray]],
+) -> dict[int, dict[int, FloatArray]]:
+    """The leg's exits, (step, entry * (S + 1) + end, mass) per crossroad, as one kernel
+    per entry (its mass divided by the entry's weight): end -> p(done after n, there)."""
+    width = policy.table.size + 1
+    kernels: dict[int, dict[int, FloatArray]] = {s: {} for s in starts.tolist()}
+    if not exits:
+        return kernels
+    steps = np.concatenate([e[0] for e in exits])
+    where = np.concatenate([e[1] for e in exits])
+    mass = np.concatenate([e[2] for e in exits])
+    length = int(steps.max(initial=0)) + 1
+    found, index = np.unique(where, return_inverse=True)
+    for i, key in enumerate(found.tolist()):
+        entry, end = divmod(key, width)
+        chosen = index.ravel() == i
+        pmf = np.bincount(steps[chosen], weights=mass[chosen], minlength=length)
+        kernels[int(starts[entry])][end] = np.trim_zeros(pmf, "b") / weights[entry]
+    return kernels
 
 
 def _chosen_moves(policy: GoPolicy) -> FloatArray:
@@ -628,24 +742,6 @@ def _chosen_moves(policy: GoPolicy) -> FloatArray:
         acting = np.flatnonzero(a >= 0)
         out[stage][:, acting] = table.prob[a[acting], :, acting].T
     return out
-
-
-def _enter(
-    policies: Sequence[GoPolicy], mass: list[FloatArray | None], leg: int, s: int, p: float
-) -> float:
-    """Put mass ``p`` arriving on ``s`` into leg ``leg`` (through the legs it completes at
-    once); returns the mass that finished the last leg."""
-    while leg < len(policies):
-        policy = policies[leg]
-        stage = int(policy.advance[0, s])
-        if stage < policy.done_stage:
-            target = mass[leg]
-            if target is None:
-                target = mass[leg] = np.zeros((policy.done_stage, policy.table.size + 1))
-            target[stage, s] += p
-            return 0.0
-        leg += 1
-    return p
 
 
 def give_up_budget(pmf: FloatArray, quantile: float = 0.999) -> int | None:
