@@ -278,3 +278,23 @@ def test_compile_adds_the_closed_loops_outlook(
     mission.write_text("start on d2\nfollow d1 c1\n")
     code, out, _ = run(capsys, str(mission), "--map", PAPER, "--json")
     assert json.loads(out)["closed_loop"] is None
+
+
+def test_compile_skips_a_costly_outlook_and_says_how_to_force_it(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """Many goals on a mid-size map: the outlook would take longer than the compile, so
+    it is skipped by its estimated work, and the output says so and names --outlook."""
+    from roomba_dsl.map.generate import generate_grid
+    from roomba_dsl.map.yamlio import dump_yaml
+
+    grid = tmp_path / "grid.yaml"
+    grid.write_text(dump_yaml(generate_grid(30, 30, seed=0)))
+    goals = "".join(f"go to X{i}_{(7 * i) % 30}\n" for i in range(1, 30))
+    mission = write(tmp_path, "start on e0_0h2\n" + goals)
+    code, out, _ = run(capsys, mission, "--map", str(grid), "--json")
+    doc = json.loads(out)
+    assert code == 0 and doc["closed_loop"] is None
+    assert "--outlook" in doc["closed_loop_skipped"] and "29 goals" in doc["closed_loop_skipped"]
+    code, out, _ = run(capsys, mission, "--map", str(grid))
+    assert "closed loop: outlook skipped: about" in out

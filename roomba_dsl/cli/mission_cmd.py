@@ -35,9 +35,15 @@ if TYPE_CHECKING:
     from roomba_dsl.map.model import Map
 
 
-OUTLOOK_WORK = 400_000
-"""Directed paths x goals above which `compile` skips the closed-loop outlook (about
-ten goals on a 100x100 grid: a few seconds)."""
+OUTLOOK_SECONDS = 1.5
+"""Estimated CPU seconds of the closed-loop outlook above which `compile` skips it
+(``--outlook`` forces it), so that a mid-size map compiles as fast as a large one."""
+POLICY_S = 5e-6
+"""CPU seconds a goal's policy takes per directed path (3,480 paths x 97 goals: 1.3 s;
+440 x 64: 0.14 s; 39,608 x 1: 0.2-0.5 s)."""
+DISTRIBUTION_S = 2e-5
+"""CPU seconds the distribution of crossroads takes per directed path and leg, twice
+(the outlook's, and the pilot's budget): 3,480 paths x 100 legs: 5.9 s; 440 x 100: 0.7 s."""
 
 
 def register(top: Any, groups: dict[str, Any]) -> None:
@@ -71,8 +77,8 @@ def register(top: Any, groups: dict[str, Any]) -> None:
     p.add_argument(
         "--outlook",
         action="store_true",
-        help="compute the closed-loop outlook (a policy per `go`) even on a large map, "
-        f"where it is skipped by default (over {OUTLOOK_WORK:,} directed paths x goals)",
+        help="compute the closed-loop outlook (a policy per `go`) even where it is skipped "
+        f"by default (estimated over {OUTLOOK_SECONDS:g} s: many goals on a large map)",
     )
     p.set_defaults(handler=_compile)
 
@@ -136,15 +142,17 @@ def _compile(args: argparse.Namespace) -> int:
 
 
 def _outlook_skipped(plan: Plan, the_map: Map, *, forced: bool) -> str | None:
-    """Why the outlook is not computed (None: it is). A policy per `go` costs about
-    0.5 s on a 10,000-crossroad grid, so a long mission there would take minutes."""
-    goals = sum(1 for step_goal in {step.goal for step in plan.steps} if step_goal is not None)
-    work = len(the_map.directed_paths) * max(goals, 1)
-    if forced or work <= OUTLOOK_WORK:
+    """Why the outlook is not computed (None: it is): its estimated work, a policy per
+    goal and the distribution over every leg, both in proportion to the map."""
+    goals = len({step.goal for step in plan.steps if step.goal is not None})
+    legs = sum(1 for task in plan.tasks if isinstance(task, GoTask))
+    paths = len(the_map.directed_paths)
+    seconds = paths * (goals * POLICY_S + legs * DISTRIBUTION_S)
+    if forced or seconds <= OUTLOOK_SECONDS:
         return None
     return (
-        f"outlook skipped on a map this large ({len(the_map.directed_paths):,} directed "
-        f"paths x {goals} goals); --outlook computes it"
+        f"outlook skipped: about {seconds:.1f} s of work ({paths:,} directed paths, "
+        f"{goals} goals, {legs} `go` legs); --outlook computes it"
     )
 
 
