@@ -10,17 +10,23 @@ range:
 - then, in this process, what it is made of (CPU seconds): the map (the loader's fast
   path), the planning graph (once per map), its weights and landmarks (once per map
   and cost), the first compile (parse, check, 100 searches) and a compile again
-  (the searches remembered).
+  (the searches remembered);
+- whether compile computed the closed-loop outlook or skipped it (by its estimated
+  work), and with ``--outlook`` (passed on to compile, which then always computes it)
+  the outlook's own CPU seconds in this process.
 
     .venv/bin/python benchmarks/bench_compile.py [--goals 100] [--runs 5] [--grid 100]
+        [--outlook]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import random
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -30,6 +36,7 @@ from typing import TypeVar
 
 from bench_validate import end_to_end
 
+from roomba_dsl.execute.legs import closed_loop_outlook
 from roomba_dsl.map.generate import generate_grid
 from roomba_dsl.map.load import load_map_bytes
 from roomba_dsl.map.yamlio import dump_yaml
@@ -55,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--goals", type=int, default=100)
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--grid", type=int, default=100, help="the grid is N x N")
+    parser.add_argument("--outlook", action="store_true", help="compile with --outlook")
     args = parser.parse_args(argv)
     print("command: .venv/bin/python " + " ".join(sys.argv))
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
@@ -71,8 +79,13 @@ def main(argv: list[str] | None = None) -> int:
         )
         mission = Path(tmp) / "goals.mission"
         mission.write_text(text)
-        walls, cpus = end_to_end(
-            ["compile", str(mission), "--map", str(map_file), "--json"], args.runs
+        argv = ["compile", str(mission), "--map", str(map_file), "--json"]
+        argv += ["--outlook"] if args.outlook else []
+        walls, cpus = end_to_end(argv, args.runs)
+        doc = json.loads(
+            subprocess.run(
+                [sys.executable, "-m", "roomba_dsl", *argv], check=True, capture_output=True
+            ).stdout
         )
 
     graph_s, _ = _cpu(lambda: PlanningGraph(the_map))
@@ -81,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     landmarks_s, _ = _cpu(lambda: graph._landmarks(DEFAULT_COST))
     first_s, plan = _cpu(lambda: compile_mission(text, the_map))
     again = [_cpu(lambda: compile_mission(text, the_map))[0] for _ in range(3)]
+    outlook_s = _cpu(lambda: closed_loop_outlook(plan, the_map))[0] if args.outlook else None
 
     print(
         f"{args.goals}-goal go mission on the {args.grid}x{args.grid} grid "
@@ -92,7 +106,9 @@ def main(argv: list[str] | None = None) -> int:
         f"in process (cpu): map {map_s:.3f} s, planning graph {graph_s:.3f} s, weights "
         f"{weights_s:.3f} s, landmarks {landmarks_s:.3f} s, first compile {first_s:.3f} s, "
         f"compile again {statistics.median(again):.3f} s"
+        + ("" if outlook_s is None else f", outlook {outlook_s:.3f} s")
     )
+    print(f"closed loop: {doc['closed_loop'] or doc['closed_loop_skipped']}")
     return 0
 
 

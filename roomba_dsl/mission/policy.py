@@ -651,12 +651,18 @@ def _dense_tail(
     after = np.stack([policy.advance[k][np.minimum(targets, size - 1)] for k in range(stages)])
     local = (after * width + targets[None]).transpose(0, 2, 1)  # (stages, W, K)
     spread = (stages + 1) * width
-    keys = (np.arange(entries)[:, None, None, None] * spread + local[None]).ravel()
-    chances = probs.transpose(0, 2, 1)[None]  # (1, stages, W, K)
+    chances = probs.transpose(0, 2, 1)  # (stages, W, K)
+    live = chances > 0  # only the outcomes that happen: a quarter of the slots are empty
+    stage_of, state_of, _ = np.nonzero(live)
+    source = stage_of * width + state_of
+    offsets = np.arange(entries)[:, None]
+    sources = (offsets * (stages * width) + source[None]).ravel()
+    keys = (offsets * spread + local[live][None]).ravel()
+    chance = np.tile(chances[live], entries)
     while step < max_steps and float(mass.sum()) > slack:
         step += 1
-        weights = chances * mass.reshape(entries, stages, width, 1)
-        summed = np.bincount(keys, weights=weights.ravel(), minlength=entries * spread)
+        weights = chance * mass[sources]
+        summed = np.bincount(keys, weights=weights, minlength=entries * spread)
         flat = summed.astype(float, copy=False).reshape(entries, stages + 1, width)
         done = flat[:, stages]
         ended = np.flatnonzero(done)
