@@ -41,9 +41,9 @@ OUTLOOK_SECONDS = 1.5
 POLICY_S = 5e-6
 """CPU seconds a goal's policy takes per directed path (3,480 paths x 97 goals: 1.3 s;
 440 x 64: 0.14 s; 39,608 x 1: 0.2-0.5 s)."""
-DISTRIBUTION_S = 2e-5
+DISTRIBUTION_S = 1.5e-5
 """CPU seconds the distribution of crossroads takes per directed path and leg, twice
-(the outlook's, and the pilot's budget): 3,480 paths x 100 legs: 5.9 s; 440 x 100: 0.7 s."""
+(the outlook's, and the pilot's budget): 3,488 paths x 100 legs: 5.2 s; 440 x 100: 0.7 s."""
 
 
 def register(top: Any, groups: dict[str, Any]) -> None:
