@@ -613,16 +613,21 @@ def _leg_kernels(
     keys = np.arange(starts.size) * block + stage0[going] * width + starts
     mass = weights[going].astype(float)
     exits: list[tuple[IntArray, IntArray, FloatArray]] = []  # (step, entry, end), mass
-    step, dropped, floor = 0, 0.0, slack * PRUNE
+    # Pruning may drop, at each crossroad, its share of half the slack: the mass still in
+    # the leg over its expected crossroads (the policy's), whose sum over crossroads
+    # that mass cannot exceed.
+    expected = float(np.dot(mass, policy.crossroads[stage0[going], starts]))
+    share = 0.5 * slack / expected if 0.0 < expected < np.inf else 0.0
+    step, dropped, allowed = 0, 0.0, 0.0
     while mass.size and step < max_steps and dropped + float(mass.sum()) > slack:
         step += 1
         keys, mass, ended = _leg_step(policy, probs, keys, mass, starts.size)
         exits.append((np.full(ended[0].size, step), ended[0], ended[1]))
-        small = mass < floor
-        lost = float(mass[small].sum())
-        if dropped + lost <= 0.5 * slack:  # each state's share of the tail: gone
+        allowed += share * (1.0 - PRUNE_MARGIN) * float(mass.sum())
+        if step % PRUNE_EVERY == 0:
+            keep, lost = _prune(mass, allowed - dropped)
             dropped += lost
-            keys, mass = keys[~small], mass[~small]
+            keys, mass = keys[keep], mass[keep]
         if keys.size * DENSE_SHARE > starts.size * block:
             dense = np.zeros(starts.size * block)
             dense[keys] = mass
@@ -670,10 +675,25 @@ def _dense_tail(
         mass = np.ascontiguousarray(flat[:, :stages]).ravel()
 
 
-PRUNE = 1e-4
-"""A leg's kernel drops the states holding less than this times its slack, while what it
-dropped stays within half the slack (the mass of a leg's far tail spreads thin over
-the whole map)."""
+PRUNE_EVERY = 4
+"""A leg's kernel drops its smallest masses every this many crossroads (a sort)."""
+PRUNE_MARGIN = 1e-6
+"""What the policy's expected crossroads may be short of the exact ones (its
+tolerance, with room), taken off what pruning may drop."""
+
+
+def _prune(mass: FloatArray, allowance: float) -> tuple[BoolArray, float]:
+    """Which entries of ``mass`` to keep, dropping the smallest while their sum stays
+    within ``allowance`` (the far tail of a leg spreads thin over the map), and what
+    that drops."""
+    if allowance <= 0.0:
+        return np.ones(mass.size, dtype=bool), 0.0
+    order = np.argsort(mass)
+    running = np.cumsum(mass[order])
+    cut = int(np.searchsorted(running, allowance, side="right"))
+    keep = np.ones(mass.size, dtype=bool)
+    keep[order[:cut]] = False
+    return keep, float(running[cut - 1]) if cut else 0.0
 
 
 def _leg_step(
