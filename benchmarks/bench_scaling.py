@@ -27,7 +27,6 @@ import random
 import subprocess
 import sys
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,19 +46,34 @@ class Run:
     stdout: str
 
 
+# A small process starts the command and reports its rusage: a child's ru_maxrss starts
+# at its parent's RSS at the fork (Linux keeps the high-water mark across exec), so a
+# child forked from this process, which holds a generated map, would report this
+# process's size, not its own.
+_MEASURE = """
+import os, subprocess, sys, time
+started = time.perf_counter()
+child = subprocess.Popen(sys.argv[2:])
+_, status, usage = os.wait4(child.pid, 0)
+wall = time.perf_counter() - started
+with open(sys.argv[1], "w") as out:
+    out.write(f"{os.waitstatus_to_exitcode(status)} {wall} {usage.ru_utime + usage.ru_stime} "
+              f"{usage.ru_maxrss}")
+"""
+
+
 def run(argv: list[str]) -> Run:
     """``argv`` in a child process: its wall and CPU time and its own peak RSS."""
-    started = time.perf_counter()
-    with tempfile.TemporaryFile("w+") as out:
-        child = subprocess.Popen(argv, stdout=out, stderr=subprocess.DEVNULL)
-        _, status, usage = os.wait4(child.pid, 0)
-        child.returncode = os.waitstatus_to_exitcode(status)
-        wall = time.perf_counter() - started
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryDirectory() as tmp:
+        report = Path(tmp) / "rusage"
+        measure = [sys.executable, "-c", _MEASURE, str(report), *argv]
+        subprocess.run(measure, stdout=out, stderr=subprocess.DEVNULL, check=True)
+        code, wall, cpu, maxrss_kb = report.read_text().split()
         out.seek(0)
         text = out.read()
-    if child.returncode not in (0, 1):
-        raise SystemExit(f"{' '.join(argv)}: exit {child.returncode}")
-    return Run(wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, text)
+    if int(code) not in (0, 1):
+        raise SystemExit(f"{' '.join(argv)}: exit {code}")
+    return Run(float(wall), float(cpu), int(maxrss_kb) / 1024, text)
 
 
 def _goals(the_map: Map, goals: int) -> str:
