@@ -9,9 +9,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from roomba_dsl.localize import shape
 from roomba_dsl.localize.shape import (
     ReferenceBank,
     Resampled,
+    canonical_shape,
     log_likelihoods,
     match_costs,
     pair_costs,
@@ -132,6 +134,27 @@ def test_bank_shares_identical_shapes_without_changing_costs() -> None:
     for i in rng.choice(len(bank.names), 12, replace=False):
         single = ReferenceBank.build_single(grid.directed_paths[bank.names[i]].geometry, 50)
         assert fast[i] == pytest.approx(float(match_costs(single, measured)[0]), abs=1e-9)
+
+
+@pytest.mark.parametrize("block", [1, 7, 100_000])
+def test_a_bank_built_in_blocks_is_the_bank_of_all_paths_at_once(
+    monkeypatch: pytest.MonkeyPatch, warehouse_map: Map, block: int
+) -> None:
+    # The bank is resampled in blocks to bound its memory on large maps; the blocks
+    # (of mixed geometry sizes: the warehouse has corners) must not change one bit.
+    grid = map_from_document(generate_grid(5, 6, seed=3))
+    for built in (warehouse_map, grid):
+        names = tuple(built.directed_paths)
+        canon = np.stack(
+            [canonical_shape(resample(built.directed_paths[n].geometry, 50)) for n in names]
+        )
+        lengths = np.array([built.directed_paths[n].length_m for n in names])
+        whole = ReferenceBank.from_shapes(names, canon, lengths)
+        monkeypatch.setattr(shape, "BUILD_BLOCK", block)
+        blocked = ReferenceBank.build(built, 50)
+        assert blocked.names == whole.names
+        for field in ("shapes", "shape_of", "lengths_m", "x", "y", "by_length"):
+            np.testing.assert_array_equal(getattr(blocked, field), getattr(whole, field))
 
 
 def test_costs_are_finite_for_a_standing_robot(paper_map: Map) -> None:

@@ -34,6 +34,7 @@ paths to it; on a 100x100 grid that is a few hundred shapes for 40,000 paths.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -216,17 +217,16 @@ class ReferenceBank:
     def build(cls, the_map: Map, points: int) -> ReferenceBank:
         """Resample every directed path's reference geometry to ``points`` points."""
         names = tuple(the_map.directed_paths)
-        geometries = [the_map.directed_paths[n].geometry for n in names]
-        canon = np.empty((len(names), points, 2))
-        # Batched by the number of geometry points (a grid has a handful of kinds).
-        by_size: dict[int, list[int]] = {}
-        for i, geometry in enumerate(geometries):
-            by_size.setdefault(len(geometry), []).append(i)
-        for members in by_size.values():
-            stacked = np.array([geometries[i] for i in members], dtype=float)
-            canon[members] = canonical_shapes(resample_batch(stacked, points))
-        lengths = np.array([the_map.directed_paths[n].length_m for n in names])
-        return cls.from_shapes(names, canon, lengths)
+        paths = [the_map.directed_paths[n] for n in names]
+        # In blocks: resampling all 160,000 paths of a 200x200 grid at once held a dozen
+        # (M, n) temporaries, 0.7 GB; a block's rows come out the same (row by row).
+        blocks = (
+            _canonical_block([p.geometry for p in paths[at : at + BUILD_BLOCK]], points)
+            for at in range(0, len(paths), BUILD_BLOCK)
+        )
+        shapes, inverse = _distinct(blocks, len(names), points)
+        lengths = np.array([p.length_m for p in paths])
+        return cls._from_distinct(names, shapes, inverse, lengths)
 
     @classmethod
     def build_single(
@@ -241,19 +241,13 @@ class ReferenceBank:
         cls, names: tuple[str, ...], canon: FloatArray, lengths_m: FloatArray
     ) -> ReferenceBank:
         """A bank from canonical shapes ``(M, n, 2)`` (:func:`canonical_shape`), deduplicated."""
-        # Rows equal once rounded share an entry, in order of first appearance (a dict of
-        # row bytes: np.unique(axis=0) sorts 40,000 rows of 100 numbers, 20x slower);
-        # adding 0.0 makes -0.0 and 0.0 one key.
-        key = np.round(canon.reshape(len(names), -1), DEDUPE_DECIMALS) + 0.0
-        seen: dict[bytes, int] = {}
-        first: list[int] = []
-        inverse = np.empty(len(names), dtype=np.intp)
-        for i, row in enumerate(key):
-            entry = seen.setdefault(row.tobytes(), len(first))
-            if entry == len(first):
-                first.append(i)
-            inverse[i] = entry
-        shapes = np.ascontiguousarray(canon[first])
+        shapes, inverse = _distinct([canon], len(names), canon.shape[1])
+        return cls._from_distinct(names, shapes, inverse, lengths_m)
+
+    @classmethod
+    def _from_distinct(
+        cls, names: tuple[str, ...], shapes: FloatArray, inverse: IntArray, lengths_m: FloatArray
+    ) -> ReferenceBank:
         shape_lengths = polyline_lengths(shapes[:, :, 0], shapes[:, :, 1])
         order = np.argsort(shape_lengths[inverse], kind="stable")
         return cls(
@@ -268,6 +262,49 @@ class ReferenceBank:
             sorted_lengths_m=shape_lengths[inverse][order],
             by_length=order,
         )
+
+
+BUILD_BLOCK = 4096
+"""Directed paths resampled at a time by :meth:`ReferenceBank.build` (a few MB)."""
+
+
+def _canonical_block(geometries: list[tuple[tuple[float, float], ...]], points: int) -> FloatArray:
+    """Canonical resampled shapes ``(K, points, 2)`` of ``geometries``, in their order."""
+    canon = np.empty((len(geometries), points, 2))
+    # Batched by the number of geometry points (a grid has a handful of kinds).
+    by_size: dict[int, list[int]] = {}
+    for i, geometry in enumerate(geometries):
+        by_size.setdefault(len(geometry), []).append(i)
+    for members in by_size.values():
+        stacked = np.array([geometries[i] for i in members], dtype=float)
+        canon[members] = canonical_shapes(resample_batch(stacked, points))
+    return canon
+
+
+def _distinct(blocks: Iterable[FloatArray], count: int, points: int) -> tuple[FloatArray, IntArray]:
+    """The distinct shapes of ``count`` canonical shapes given block by block, in order
+    of first appearance, and the index among them of each shape.
+
+    Rows equal once rounded share an entry (a dict of row bytes: np.unique(axis=0) sorts
+    40,000 rows of 100 numbers, 20x slower); adding 0.0 makes -0.0 and 0.0 one key.
+    """
+    seen: dict[bytes, int] = {}
+    kept: list[FloatArray] = []
+    inverse = np.empty(count, dtype=np.intp)
+    at = 0
+    for block in blocks:
+        key = np.round(block.reshape(block.shape[0], -1), DEDUPE_DECIMALS) + 0.0
+        first: list[int] = []
+        for i, row in enumerate(key):
+            known = len(seen)
+            entry = seen.setdefault(row.tobytes(), known)
+            if entry == known:
+                first.append(i)
+            inverse[at + i] = entry
+        kept.append(block[first])
+        at += block.shape[0]
+    shapes = np.concatenate(kept) if kept else np.empty((0, points, 2))
+    return np.ascontiguousarray(shapes), inverse
 
 
 def match_costs(
