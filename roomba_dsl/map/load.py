@@ -29,7 +29,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
 from roomba_dsl.errors import Diagnostic, MapError, RoombaDslError, Span, did_you_mean
@@ -230,12 +230,14 @@ class _Checker:
                     )
                     continue
                 used[key] = name
-                ends.append(BranchEnd(crossroad, Branch[branch]))
+                # The crossroad's own name object, not the copy `rpartition` made: one
+                # string a crossroad rather than one a branch end (160,000 on 200x200).
+                ends.append(BranchEnd(crossroads[crossroad].name, Branch[branch]))
             if len(ends) == 2:
                 paths[name] = Path(name, ends[0], ends[1])
             known = [str(raw[side]).rpartition(".")[0] for side in ("from", "to")]
             if all(crossroad in crossroads for crossroad in known):
-                self.links.append((known[0], known[1]))
+                self.links.append((crossroads[known[0]].name, crossroads[known[1]].name))
         return paths
 
     def _names(self, crossroads: Mapping[str, Crossroad], paths: Mapping[str, Path]) -> None:
@@ -244,11 +246,11 @@ class _Checker:
             owners[name] = ("crossroad", ("crossroads", name))
         for name in self.doc["paths"]:
             # In document order, so a clash points at the later of the two names.
-            self._claim(owners, name, "path", ("paths", name))
+            where: KeyPath = ("paths", name)  # one tuple for the path and its directions
+            self._claim(owners, name, "path", where)
             if name in paths:
                 for direction in (1, 2):
-                    dname = f"{name}{direction}"
-                    self._claim(owners, dname, f"directed path of {name!r}", ("paths", name))
+                    self._claim(owners, f"{name}{direction}", _DIRECTED, where)
         for name in self.doc.get("stations", {}):
             self._claim(owners, name, "station", ("stations", name))
 
@@ -257,6 +259,7 @@ class _Checker:
     ) -> None:
         if name in owners:
             other_kind, other_where = owners[name]
+            kind, other_kind = _kind_text(kind, where), _kind_text(other_kind, other_where)
             line = self.loc.span(other_where, key=True).line
             self.error(
                 "M209",
@@ -320,13 +323,15 @@ class _Checker:
         self, crossroads: Mapping[str, Crossroad], paths: Mapping[str, Path]
     ) -> dict[str, tuple[Point, ...]]:
         geometry: dict[str, tuple[Point, ...]] = {}
+        # One point tuple a crossroad, shared by the derived lines that end there.
+        positions = {name: crossroad.position for name, crossroad in crossroads.items()}
         for name, path in paths.items():
             raw = self.doc["paths"][name].get("geometry")
             where: KeyPath = ("paths", name, "geometry") if raw else ("paths", name)
             lines: dict[int, tuple[Point, ...]] = {}
             recorded = False
             if raw is None:
-                derived = _derive(crossroads, path)
+                derived = _derive(positions, path)
                 if derived is None and _same_position(crossroads, path):
                     continue  # M214 says why, at the crossroad
                 if derived is None:
@@ -647,6 +652,15 @@ class _Checker:
                     )
 
 
+_DIRECTED = "directed path"
+"""The kind of a directed path's name in :meth:`_Checker._names`; its message names the
+path (``directed path of 'a'``), formatted only for a clash: 160,000 on a 200x200 grid."""
+
+
+def _kind_text(kind: str, where: KeyPath) -> str:
+    return f"directed path of {where[1]!r}" if kind == _DIRECTED else kind
+
+
 def _direction(path: str, directed: str) -> int | None:
     if directed == f"{path}1":
         return 1
@@ -664,12 +678,13 @@ def _same_position(crossroads: Mapping[str, Crossroad], path: Path) -> bool:
     return not path.is_loop and start.position == end.position
 
 
-def _dedupe(line: Iterable[Point]) -> tuple[Point, ...]:
+def _dedupe(line: tuple[Point, ...]) -> tuple[Point, ...]:
+    """``line`` without repeated points (itself when it has none: no copy to keep)."""
     out: list[Point] = []
     for point in line:
         if not out or math.dist(out[-1], point) > 1e-9:
             out.append(point)
-    return tuple(out)
+    return line if len(out) == len(line) else tuple(out)
 
 
 def _heading(line: tuple[Point, ...], *, from_end: bool, probe_m: float = HEADING_PROBE_M) -> float:
@@ -688,22 +703,23 @@ def _heading(line: tuple[Point, ...], *, from_end: bool, probe_m: float = HEADIN
     return heading + math.pi if from_end else heading
 
 
-def _derive(crossroads: Mapping[str, Crossroad], path: Path) -> tuple[Point, ...] | None:
+def _derive(positions: Mapping[str, Point], path: Path) -> tuple[Point, ...] | None:
     """Straight line, or one right-angle corner, from the branches; None if neither fits.
 
-    Plain floats, not numpy: this runs once per path of a 10,000-crossroad map.
+    Plain floats, not numpy: this runs once per path of a 10,000-crossroad map. The
+    ends are the crossroads' own point tuples from ``positions``.
     """
     if path.is_loop:
         return None
-    x0, y0 = crossroads[path.start.crossroad].position
-    x1, y1 = crossroads[path.end.crossroad].position
+    start, end = positions[path.start.crossroad], positions[path.end.crossroad]
+    (x0, y0), (x1, y1) = start, end
     ux, uy = path.start.branch.unit
     wx, wy = path.end.branch.unit
     dx, dy = x1 - x0, y1 - y0
     if ux * wx + uy * wy < -0.5:  # branches face each other: one straight line
         along = dx * ux + dy * uy
         across = abs(ux * dy - uy * dx)
-        return ((x0, y0), (x1, y1)) if along > 0 and across < 1e-6 else None
+        return (start, end) if along > 0 and across < 1e-6 else None
     # (x0, y0) + s*u == (x1, y1) + t*w with s, t > 0 (perpendicular branches)
     det = -ux * wy + uy * wx
     if abs(det) < 1e-9:
@@ -712,7 +728,7 @@ def _derive(crossroads: Mapping[str, Crossroad], path: Path) -> tuple[Point, ...
     t = (ux * dy - uy * dx) / det
     if s <= 0 or t <= 0:
         return None
-    return ((x0, y0), (x0 + s * ux, y0 + s * uy), (x1, y1))
+    return (start, (x0 + s * ux, y0 + s * uy), end)
 
 
 def place_recording(

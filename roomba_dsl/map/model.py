@@ -412,7 +412,10 @@ class Map:
     stations: Mapping[str, str]
     _departing: Mapping[str, tuple[DirectedPath, ...]] = field(repr=False)
     _arriving: Mapping[str, tuple[DirectedPath, ...]] = field(repr=False)
-    _by_branch: Mapping[tuple[str, Branch], DirectedPath] = field(repr=False)
+    _by_branch: Mapping[str, tuple[DirectedPath | None, ...]] = field(repr=False)
+    """Per crossroad, the path departing through each branch, E, N, W, S (None: no
+    path). One 4-tuple a crossroad, not a (crossroad, branch) key a directed path:
+    a fifth of a 200x200 grid's model was those keys."""
     arrival_marks: Mapping[str, int] = field(default_factory=lambda: MappingProxyType({}))
     """Stripes before the crossroad a directed path arrives at, for the marked ones."""
     # Memo of exits(): simulators and filters ask the same questions millions of times.
@@ -454,18 +457,16 @@ class Map:
             d1, d2 = f"{path.name}1", f"{path.name}2"
             directed[d1] = DirectedPath(d1, path.name, 1, path.start, path.end, tuple(geometry[d1]))
             directed[d2] = DirectedPath(d2, path.name, 2, path.end, path.start, tuple(geometry[d2]))
-        by_branch: dict[tuple[str, Branch], DirectedPath] = {}
+        slots: dict[str, list[DirectedPath | None]] = {c: [None] * 4 for c in crossroads}
         arriving: dict[str, list[DirectedPath]] = {c: [] for c in crossroads}
         for dp in directed.values():
-            key = (dp.departs.crossroad, dp.departs.branch)
-            if key in by_branch:
+            here = slots[dp.departs.crossroad]
+            if here[dp.departs.branch._value_] is not None:
                 raise ValueError(f"branch {dp.departs} is used twice")
-            by_branch[key] = dp
+            here[dp.departs.branch._value_] = dp
             arriving[dp.arrives.crossroad].append(dp)
-        departing = {
-            c: tuple(out for b in _BRANCHES if (out := by_branch.get((c, b))) is not None)
-            for c in crossroads
-        }
+        by_branch = {c: tuple(here) for c, here in slots.items()}
+        departing = {c: tuple(dp for dp in here if dp is not None) for c, here in by_branch.items()}
         for arrivals in arriving.values():
             arrivals.sort(key=_name_of)
         return cls(
@@ -505,12 +506,13 @@ class Map:
         return tuple(dp.departs.branch for dp in self._departing[crossroad])
 
     def departing_by_branch(self, crossroad: str, branch: Branch) -> DirectedPath | None:
-        return self._by_branch.get((crossroad, branch))
+        slots = self._by_branch.get(crossroad)
+        return None if slots is None else slots[branch._value_]
 
     def arriving_by_branch(self, crossroad: str, branch: Branch) -> DirectedPath | None:
         """The directed path that comes into ``crossroad`` through ``branch``, if any."""
         # The path that departs through a branch is the reverse of the one arriving there.
-        dep = self._by_branch.get((crossroad, branch))
+        dep = self.departing_by_branch(crossroad, branch)
         return None if dep is None else self.directed_paths[self.reverse_of(dep.name)]
 
     def crossroad_shape(self, crossroad: str) -> CrossroadShape:
@@ -542,8 +544,9 @@ class Map:
     def depart_for(self, arrive_on: str, turn: Turn) -> DirectedPath | None:
         """The directed path a ``turn`` leads onto after arriving on ``arrive_on``."""
         arr = self.directed_paths[arrive_on]
-        branch = _BRANCHES[(arr.arrives.branch._value_ + _OFFSET_BY_TURN[turn]) % 4]
-        return self._by_branch.get((arr.destination, branch))
+        return self._by_branch[arr.destination][
+            (arr.arrives.branch._value_ + _OFFSET_BY_TURN[turn]) % 4
+        ]
 
     def reliability_at(self, crossroad: str) -> ReliabilityTable:
         """p(turn | action) at ``crossroad``: its override where it has one."""
