@@ -43,6 +43,7 @@ SMALLER = {
     "--hogs": 1,
     "--grid": 5,
     "--measure": 10,
+    "--mb": 2,
 }
 """Counts a test may lower (the command is otherwise the document's): a figure in the
 docs comes from the full count, the test checks that the command still runs."""
