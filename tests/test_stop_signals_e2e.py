@@ -89,8 +89,8 @@ def test_sigterm_stops_run_sim_like_ctrl_c(tmp_path: Path) -> None:
     assert_stopped_and_logged(tmp_path)
 
 
-def test_sighup_from_a_closed_terminal_stops_run_sim(tmp_path: Path) -> None:
-    # A closed SSH session: the terminal is gone (writes fail with EIO), then SIGHUP.
+def run_sim_on_a_terminal_then_close_it(tmp_path: Path) -> subprocess.Popen[bytes]:
+    """`run --sim` writing to a pty, closed once the robot drives (writes fail with EIO)."""
     master, slave = os.openpty()
     try:
         proc = run_sim_in_its_own_process(tmp_path, stdout=slave, stderr=slave)
@@ -98,8 +98,46 @@ def test_sighup_from_a_closed_terminal_stops_run_sim(tmp_path: Path) -> None:
     finally:
         os.close(slave)
         os.close(master)
+    return proc
+
+
+def test_sighup_from_a_closed_terminal_stops_run_sim(tmp_path: Path) -> None:
+    # A closed SSH session: the terminal is gone, then SIGHUP.
+    proc = run_sim_on_a_terminal_then_close_it(tmp_path)
     stop(proc, signal.SIGHUP)
     assert proc.returncode == 129
+    assert_stopped_and_logged(tmp_path)
+
+
+def finish(proc: subprocess.Popen[bytes]) -> None:
+    try:
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_a_terminal_gone_before_sighup_stops_run_sim(tmp_path: Path) -> None:
+    # The SSH session closed and SIGHUP is late (or never comes): the next line the run
+    # writes fails with EIO, and the run stops as if hung up.
+    proc = run_sim_on_a_terminal_then_close_it(tmp_path)
+    finish(proc)
+    assert proc.returncode == 129
+    assert_stopped_and_logged(tmp_path)
+
+
+def test_a_reader_that_leaves_stops_run_sim(tmp_path: Path) -> None:
+    # `run ... | head`: once head has its lines, nobody sees the run; it stops (141, the
+    # shell's code for SIGPIPE) rather than drive on unwatched.
+    proc = run_sim_in_its_own_process(tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    read_until(proc.stdout.fileno(), DRIVING, 30)
+    proc.stdout.close()
+    finish(proc)
+    with proc.stderr:
+        err = proc.stderr.read()
+    assert proc.returncode == 141, err
     assert_stopped_and_logged(tmp_path)
 
 

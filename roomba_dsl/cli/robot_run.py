@@ -10,6 +10,7 @@ import argparse
 import contextlib
 import json
 import os
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
@@ -120,7 +121,9 @@ def run_command(args: argparse.Namespace) -> int:
         check_open_loop(plan)
     show = _Display(args.json, args.verbose)
     with StopSignals() as stop:
+        show.stop = stop
         result = _drive_mission(args, compiled, where, profile, show, stop)
+    stop.hold()  # the robot is stopped: output lost from here on stops nothing
     try:
         if args.json:
             print(json.dumps(result.to_json(show.times_s), indent=2))
@@ -150,9 +153,9 @@ def _drive_mission(
     run = RobotRun.prepare(args.mission, compiled, profile, open_loop=args.open_loop)
     with _connect(args, where, profile, show.event) as conn:
         show.robot = conn.robot
+        show.header(args.mission, run.the_map.name, conn.description)
         log = _open_log(args.log) if args.log else None
         try:
-            show.header(args.mission, run.the_map.name, conn.description)
             result = run.drive(conn, log=log, on_crossroad=show.crossroad)
             stop.hold()  # the wheels are stopped; a late signal must not cost the log its end
             if log:
@@ -222,28 +225,31 @@ def _list_tape_marks(the_map: Map, marks: MarkParams) -> None:
 
 
 class _Display:
-    """Live progress on the terminal: one line per crossroad, controller events between."""
+    """Live progress on the terminal: one line per crossroad, controller events between.
+
+    Output that cannot be written stops the run (:meth:`StopSignals.trip`): EIO is a
+    terminal gone with its SSH session, as SIGHUP says, EPIPE a reader that left."""
 
     def __init__(self, quiet: bool, verbose: bool) -> None:
         self.quiet = quiet
         self.verbose = verbose
         self.robot: OIRobot | None = None
+        self.stop: StopSignals | None = None
+        """Tripped when the output is lost (None: the output is not watched)."""
         self.times_s: list[float] = []
         """Stream time at each crossroad reached."""
 
     def header(self, mission: str, map_name: str, description: str) -> None:
-        if self.quiet:
-            return
-        print(f"{mission}: map {map_name}, {description}")
-        print(f"{'#':>3} {'time':>8}  {'at':<9} {'belief (top 3)':<40} {'decision':<14} truth")
-        sys.stdout.flush()
+        self._say(
+            f"{mission}: map {map_name}, {description}\n"
+            f"{'#':>3} {'time':>8}  {'at':<9} {'belief (top 3)':<40} {'decision':<14} truth"
+        )
 
     def event(self, event: RobotEvent) -> None:
-        if self.quiet or (event.event.kind in _QUIET_EVENTS and not self.verbose):
+        if event.event.kind in _QUIET_EVENTS and not self.verbose:
             return
         note = event.event.detail or event.event.kind.value.replace("_", " ")
-        print(f"    {event.time_s:7.2f}s  {note}")
-        sys.stdout.flush()
+        self._say(f"    {event.time_s:7.2f}s  {note}")
 
     def crossroad(self, report: CrossroadReport) -> None:
         time_s = self.robot.time_s if self.robot else 0.0
@@ -258,22 +264,31 @@ class _Display:
         truth = report.true_path or ""
         if report.true_turn:
             truth += f" ({report.true_turn})"
-        print(
+        self._say(
             f"{report.index:>3} {time_s:7.2f}s  {at_name} {at_p:.2f}{'':<2} {belief:<40} "
             f"{what:<14} {truth}{notes}"
         )
-        sys.stdout.flush()
 
     def summary(self, result: RunResult, log_file: str | None) -> None:
         acc = result.localization_accuracy
-        print(
+        self._say(
             f"outcome: {result.verdict} after {result.crossroads} crossroads, "
             f"{result.replans} replans, {result.localize_steps} localizing steps"
             + (f", localization accuracy {acc:.0%}" if acc is not None else "")
             + (f" ({result.detail})" if result.detail else "")
+            + (f"\nwrote {log_file}" if log_file else "")
         )
-        if log_file:
-            print(f"wrote {log_file}")
+
+    def _say(self, text: str) -> None:
+        if self.quiet:
+            return
+        try:
+            print(text, flush=True)
+        except OSError as exc:
+            self.quiet = True  # nothing more reaches anyone
+            if self.stop is None:
+                raise
+            self.stop.trip(signal.SIGPIPE if isinstance(exc, BrokenPipeError) else signal.SIGHUP)
 
 
 # -- record ----------------------------------------------------------------------------
@@ -298,10 +313,9 @@ def record_command(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     show = _Display(args.json, verbose=False)
     # A stop signal raises StopRequest out of the drive; main gives it 130, 143 or 129.
-    with StopSignals(), _connect(args, where, profile, show.event) as conn:
+    with StopSignals() as show.stop, _connect(args, where, profile, show.event) as conn:
         if not args.json:
-            print(f"recording {args.path}: {conn.description}")
-            sys.stdout.flush()
+            print(f"recording {args.path}: {conn.description}", flush=True)
         segment = record(conn.robot, args.path)
     samples = segment.samples
     try:

@@ -12,6 +12,10 @@ Only the first signal raises: later ones, while the robot is being stopped, are 
 (a second Ctrl-C or a second ``kill`` must not cut the goodbye short; SIGKILL still
 ends the process). The previous handlers come back when the scope ends, and a signal
 that was ignored before (nohup's SIGHUP) stays ignored.
+
+A run that loses its terminal (writes fail with EIO once an SSH session closes, and may
+do so before SIGHUP arrives) or its pipe (``run ... | head``) stops the same way, through
+:meth:`StopSignals.trip`: an operator who cannot see the run cannot stop it either.
 """
 
 from __future__ import annotations
@@ -72,6 +76,12 @@ class StopSignals:
     def exit_code(self) -> int | None:
         """128 + the signal caught, or None when none came."""
         return None if self.signum is None else 128 + self.signum
+
+    def trip(self, signum: int) -> None:
+        """Stop as if ``signum`` had arrived: the terminal the run reports to is gone
+        (SIGHUP's reason) or the pipe it writes to was closed (SIGPIPE's), and nobody is
+        left watching the robot. Raises :class:`StopRequest` like a caught signal."""
+        self._caught(signum, None)
 
     def _caught(self, signum: int, frame: FrameType | None) -> None:
         del frame
