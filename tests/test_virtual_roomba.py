@@ -411,17 +411,17 @@ class _Closable:
         self.closed = True
 
 
-@pytest.mark.parametrize("speed", [0.0, -1.0, math.nan, math.inf, 1e6])
+@pytest.mark.parametrize("speed", [0.0, -1.0, math.nan, math.inf, 1.5e6])
 def test_a_speed_that_is_not_a_time_scale_is_refused_before_serving(
     paper: Map, speed: float
 ) -> None:
     device = build_device(paper, "A:E")
     endpoint = _Closable()
     ready: list[str] = []
-    with pytest.raises(UsageError, match="must be above 0 and below 1e"):
+    with pytest.raises(UsageError, match="must be above 0 and at most 1e"):
         serve(device, endpoint, time_scale=speed, ready=ready.append)
     assert endpoint.closed and not ready
     threads = threading.active_count()
-    with pytest.raises(UsageError, match="must be above 0 and below 1e"):
+    with pytest.raises(UsageError, match="must be above 0 and at most 1e"):
         start_in_thread(device, time_scale=speed)
     assert threading.active_count() == threads

@@ -14,6 +14,7 @@ import re
 from dataclasses import dataclass
 
 from roomba_dsl.fileio import check_output
+from roomba_dsl.sim.pace import MAX_TIME_SCALE
 
 MAX_SEED = 2**32 - 1
 """Seeds are 0..4294967295 (the range numpy's legacy seeding takes; dry-run adds the
@@ -111,7 +112,7 @@ class OutputFile:
 
 OUTPUT_FILE = OutputFile()
 """The type of every output file option (--out, --plot)."""
-SPEED_FACTOR = FloatRange(0, 1e6, low_included=False, hint="e.g. 20; 1 is real time")
+SPEED_FACTOR = FloatRange(0, MAX_TIME_SCALE, low_included=False, hint="e.g. 20; 1 is real time")
 """The type of a virtual robot's --speed: simulated time per wall time."""
 SEED = IntRange(0, MAX_SEED, hint="any whole number in that range; the same seed repeats a run")
 """The type of every ``--seed``."""

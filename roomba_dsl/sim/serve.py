@@ -245,7 +245,7 @@ def serve(
     when ``time_scale`` is refused).
 
     Raises:
-        UsageError: ``time_scale`` is not above 0 and below :data:`MAX_TIME_SCALE`.
+        UsageError: ``time_scale`` is not above 0 and at most :data:`MAX_TIME_SCALE`.
     """
     try:
         _check_time_scale(time_scale)
@@ -407,10 +407,10 @@ class RunningRoomba:
 
 def _check_time_scale(time_scale: float) -> None:
     # The one check of a served time scale, whichever command asked for it.
-    if not 0 < time_scale < MAX_TIME_SCALE:  # also refuses NaN
+    if not 0 < time_scale <= MAX_TIME_SCALE:  # also refuses NaN
         raise UsageError(
             f"speed {time_scale:g}: simulated time per wall time must be above 0 and "
-            f"below {MAX_TIME_SCALE:g}",
+            f"at most {MAX_TIME_SCALE:g}",
             hint="--speed 20 runs twenty times faster than real time",
         )
 
@@ -421,7 +421,7 @@ def start_in_thread(
     """Serve ``device`` from a background thread on a new pty (or ``transport="tcp"``).
 
     Raises:
-        UsageError: ``time_scale`` is not above 0 and below :data:`MAX_TIME_SCALE` (before any
+        UsageError: ``time_scale`` is not above 0 and at most :data:`MAX_TIME_SCALE` (before any
             thread or port exists).
     """
     _check_time_scale(time_scale)
