@@ -6,10 +6,12 @@ error in bounded time, never a traceback."""
 from __future__ import annotations
 
 import gc
+import importlib.metadata
 import json
 import os
 import signal
 import socket
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -19,6 +21,7 @@ import pytest
 from distributed import LocalCluster
 
 from roomba_dsl.cli import main
+from roomba_dsl.errors import ClusterError
 from roomba_dsl.execute.cluster import blocks, sweep_on_cluster
 from roomba_dsl.execute.dryrun import DryRun
 from roomba_dsl.execute.sweep import sweep_here
@@ -233,3 +236,64 @@ def test_without_the_extra_cluster_names_the_pip_command(
     err = capsys.readouterr().err
     assert "error: --cluster needs Dask distributed, which is not installed" in err
     assert "hint: pip install 'roomba-dsl[cluster]'" in err and "Traceback" not in err
+
+
+def _worker_with_roomba_dsl(version: str, scheduler: str, folder: Path) -> subprocess.Popen[bytes]:
+    """`dask worker SCHEDULER` in its own process whose roomba-dsl says it is ``version``
+    (its metadata first on the path, as on a machine with another install)."""
+    info = folder / f"roomba_dsl-{version}.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: roomba-dsl\nVersion: {version}\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(folder), str(ROOT)])}
+    argv = ["-m", "distributed.cli.dask_worker", scheduler, "--nthreads", "1", "--no-nanny"]
+    return subprocess.Popen(
+        [sys.executable, *argv, "--dashboard-address", LOOPBACK_ANY_PORT],
+        env=env,
+        cwd=folder,  # not the checkout, whose own metadata would come first
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
+def test_a_worker_with_another_roomba_dsl_is_refused_before_any_trial(tmp_path: Path) -> None:
+    with _local_cluster(0) as empty:
+        worker = _worker_with_roomba_dsl("0.0.1", empty.scheduler_address, tmp_path)
+        try:
+            with pytest.raises(ClusterError) as caught:
+                sweep_on_cluster(
+                    empty.scheduler_address, [(ROUNDS, _dry(ROUNDS))], 50, 0, connect_timeout_s=60
+                )
+        finally:
+            worker.terminate()
+            worker.wait(timeout=30)
+    mine = importlib.metadata.version("roomba-dsl")
+    assert f"the workers must run roomba-dsl {mine}, as here: tcp://" in str(caught.value)
+    assert "has 0.0.1" in str(caught.value)
+    assert f"install roomba-dsl {mine} on those workers" in (caught.value.hint or "")
+
+
+def test_a_scheduler_lost_mid_run_is_an_error_in_bounded_time() -> None:
+    local = _local_cluster(1)
+    closed = False
+
+    def lose_the_scheduler(done: int, total: int) -> None:
+        nonlocal closed
+        if not closed:
+            closed = True
+            local.close()
+
+    started = time.monotonic()
+    try:
+        with pytest.raises(ClusterError, match="the cluster dropped the trials"):
+            sweep_on_cluster(
+                local.scheduler_address,
+                [(ROUNDS, _dry(ROUNDS))],
+                2000,
+                0,
+                lose_the_scheduler,
+                connect_timeout_s=5,
+                block_trials=20,
+            )
+    finally:
+        local.close()
+    assert closed and time.monotonic() - started < 60
