@@ -8,8 +8,9 @@ path the robot may be arriving on, solved once per goal when the legs are built.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -19,6 +20,18 @@ from roomba_dsl.mission.policy import (
     crossroads_distribution,
     give_up_budget,
 )
+from roomba_dsl.mission.turn_table import ACTIONS
+
+
+class Move(NamedTuple):
+    """What a `go` leg's policy does arriving on a directed path at a stage."""
+
+    reachable: bool
+    """The goal can be reached from there."""
+    action: Action | None
+    """The policy's action (None: at the goal by the path, or unreachable)."""
+    departs_on: str | None
+    """The directed path the action means to put the robot on."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -27,14 +40,30 @@ class LegPolicy:
     passed; past the last, the policy's done stage)."""
 
     policy: GoPolicy
+    _moves: dict[tuple[str, int], Move] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+    """:meth:`move`'s answers so far: the pilot asks at every crossroad of every trial,
+    from the few paths the trials drive, and numpy lookups cost microseconds each."""
 
-    def action(self, arrive_on: str, stage: int) -> Action | None:
-        """The policy's action arriving on ``arrive_on`` (None: done or unreachable)."""
-        return self.policy.action(arrive_on, min(stage, self.policy.done_stage))
+    def move(self, arrive_on: str, stage: int) -> Move:
+        """The policy's :class:`Move` arriving on ``arrive_on`` in ``stage``."""
+        key = (arrive_on, stage)
+        found = self._moves.get(key)
+        if found is None:
+            found = self._moves[key] = self._read(arrive_on, min(stage, self.policy.done_stage))
+        return found
 
-    def reachable(self, arrive_on: str, stage: int) -> bool:
-        cost = self.policy.expected_cost(arrive_on, min(stage, self.policy.done_stage))
-        return bool(np.isfinite(cost))
+    def _read(self, arrive_on: str, stage: int) -> Move:
+        policy, table = self.policy, self.policy.table
+        reachable = bool(np.isfinite(policy.expected_cost(arrive_on, stage)))
+        action = policy.action(arrive_on, stage)
+        if action is None:
+            return Move(reachable, None, None)
+        # The outcome the action intends is the branch of its turn (as Map.depart_for).
+        s = table.index[arrive_on]
+        departs = int(table.succ[table.intended[ACTIONS.index(action), s], s])
+        return Move(reachable, action, table.names[departs])
 
 
 def policy_budget(policies: Sequence[GoPolicy], start: str, quantile: float) -> int | None:

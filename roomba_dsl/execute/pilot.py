@@ -57,6 +57,8 @@ from roomba_dsl.mission.policy import GoPolicy
 class LegKind(Enum):
     """What one part of a compiled mission asks for."""
 
+    __hash__ = object.__hash__  # the pilot dispatches on it at every crossroad (as Turn)
+
     GO = "go"
     """Reach a goal crossroad (through `via` crossroads), replanning when needed."""
     FOLLOW = "follow"
@@ -96,6 +98,8 @@ Replanner = Callable[[str, Goal], "tuple[Step, ...] | None"]
 
 class Outcome(Enum):
     """How a mission run ended."""
+
+    __hash__ = object.__hash__  # members are singletons: hashed by identity (as Turn)
 
     SUCCESS = "success"
     """Every leg done."""
@@ -254,10 +258,17 @@ class _Crossroad:
 
     def decision(self, what: Action | Outcome) -> Decision:
         """The one place a Decision is made: the action or the end, with the notes."""
+        if not (self.events or self.waits or self.leg_ends) and what in _PLAIN:
+            return _PLAIN[what]  # most crossroads: an action and nothing to note
         waits, events, ends = tuple(self.waits), tuple(self.events), tuple(self.leg_ends)
         if isinstance(what, Action):
             return Decision(what, None, waits, events, ends)
         return Decision(None, what, waits, events, ends)
+
+
+_PLAIN: dict[Action | Outcome, Decision] = {action: Decision(action) for action in Action}
+"""The decision to take an action with nothing else to note, one per action (a
+Decision is a value, so every crossroad that decides just that shares it)."""
 
 
 _Next: TypeAlias = tuple[PilotState, Action | Outcome | None]
@@ -393,14 +404,14 @@ def _go(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
 def _go_by_policy(state: PilotState, policy: LegPolicy, goal: Goal, here: _Crossroad) -> _Next:
     """A `go` leg through its policy: the believed path's action when confident, else
     localize."""
-    belief, stage = here.belief, state.via_done
+    belief = here.belief
     if belief.p_path < here.config.confidence:
         # Unsure: localize (see the module docstring for why not the policy's actions).
         return _localize(state, here)
-    if not policy.reachable(belief.path, stage):
+    reachable, action, departs_on = policy.move(belief.path, state.via_done)
+    if not reachable:
         here.note(PilotEventKind.UNREACHABLE, **{"from": belief.path, "goal": goal.crossroad})
         return state, Outcome.UNREACHABLE
-    action = policy.action(belief.path, stage)
     if action is None:  # at the goal by the path belief; the crossroad belief is not sure yet
         return _localize(state, here)
     if state.expect is not None and state.expect != belief.path:
@@ -412,8 +423,7 @@ def _go_by_policy(state: PilotState, policy: LegPolicy, goal: Goal, here: _Cross
             action=action.word,
         )
         state = state._replace(replans=state.replans + 1)
-    departs = here.the_map.depart_for(belief.path, action.intended_turn)
-    return state._replace(expect=departs.name if departs else None), action
+    return state._replace(expect=departs_on), action
 
 
 def _replan_go(state: PilotState, goal: Goal, here: _Crossroad) -> _Next:
