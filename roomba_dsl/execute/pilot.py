@@ -45,7 +45,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import Enum
-from typing import NamedTuple, TypeAlias
+from typing import NamedTuple, TypeAlias, TypedDict, Unpack
 
 from roomba_dsl.execute.acting import LegPolicy, policy_budget
 from roomba_dsl.execute.events import PilotEvent, PilotEventKind
@@ -145,7 +145,8 @@ class PilotState(NamedTuple):
     A NamedTuple, not a frozen dataclass (immutable all the same): the pilot makes two
     or three new states at every crossroad, and ``_replace`` builds one in a quarter of
     the time ``dataclasses.replace`` takes (measured 2.0 against 7.6 µs), which made the
-    lock-step Monte Carlo about 10 % faster in one process.
+    lock-step Monte Carlo about 10 % faster in one process; :func:`_update` builds one
+    in half the time of ``_replace``.
     """
 
     leg: int = 0
@@ -163,6 +164,36 @@ class PilotState(NamedTuple):
     """FOLLOW legs: ``expect`` is a path of the chain (not of a detour back to it)."""
     missed: str | None = None
     """FOLLOW legs, on a detour: the chain path the robot must get onto next."""
+
+
+class _Changes(TypedDict, total=False):
+    """Fields of a :class:`PilotState` to change (:func:`_update`), as it types them."""
+
+    leg: int
+    queue: tuple[Step, ...]
+    via_done: int
+    crossroads: int
+    budget: int
+    replans: int
+    localize_steps: int
+    leg_started: bool
+    drive_index: int
+    expect: str | None
+    on_chain: bool
+    missed: str | None
+
+
+_FIELD_INDEX = {name: i for i, name in enumerate(PilotState._fields)}
+
+
+def _update(state: PilotState, **changes: Unpack[_Changes]) -> PilotState:
+    """``state._replace(**changes)``, in half the time: ``_replace`` looks every field
+    up in the changes, this only the changed ones (two or three states a crossroad, at
+    every crossroad of every trial)."""
+    values: list[object] = list(state)
+    for name, value in changes.items():
+        values[_FIELD_INDEX[name]] = value
+    return PilotState._make(values)
 
 
 @dataclass(frozen=True, slots=True)
@@ -298,7 +329,7 @@ def decide(
         The new state and the decision.
     """
     here = _Crossroad(belief, the_map, replan, config)
-    state = state._replace(crossroads=state.crossroads + 1)
+    state = _update(state, crossroads=state.crossroads + 1)
     if state.crossroads > state.budget:
         leg = legs[state.leg] if state.leg < len(legs) else None
         here.note(
@@ -312,14 +343,14 @@ def decide(
     while state.leg < len(legs):
         leg = legs[state.leg]
         if not state.leg_started:
-            state = state._replace(
-                queue=leg.steps, via_done=0, drive_index=0, leg_started=True, on_chain=True
+            state = _update(
+                state, queue=leg.steps, via_done=0, drive_index=0, leg_started=True, on_chain=True
             )
         state, what = handlers[leg.kind](state, leg, here)
         if what is not None:
             return state, here.decision(what)
         here.leg_ends.append(state.leg)
-        state = state._replace(leg=state.leg + 1, leg_started=False)
+        state = _update(state, leg=state.leg + 1, leg_started=False)
     return state, here.decision(Outcome.SUCCESS)
 
 
@@ -373,7 +404,7 @@ def _drive(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
         return state, None
     action = leg.actions[state.drive_index]
     here.note(PilotEventKind.DRIVE, action=action.word)
-    return state._replace(drive_index=state.drive_index + 1, expect=None), action
+    return _update(state, drive_index=state.drive_index + 1, expect=None), action
 
 
 def _open_loop(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
@@ -381,7 +412,7 @@ def _open_loop(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
     if not state.queue:
         return state, None
     step, rest = state.queue[0], state.queue[1:]
-    return state._replace(queue=rest), step.action
+    return _update(state, queue=rest), step.action
 
 
 def _go(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
@@ -422,8 +453,8 @@ def _go_by_policy(state: PilotState, policy: LegPolicy, goal: Goal, here: _Cross
             p=round(belief.p_path, 4),
             action=action.word,
         )
-        state = state._replace(replans=state.replans + 1)
-    return state._replace(expect=departs_on), action
+        state = _update(state, replans=state.replans + 1)
+    return _update(state, expect=departs_on), action
 
 
 def _replan_go(state: PilotState, goal: Goal, here: _Crossroad) -> _Next:
@@ -444,7 +475,7 @@ def _replan_go(state: PilotState, goal: Goal, here: _Crossroad) -> _Next:
         steps=len(steps),
     )
     if expected:
-        state = state._replace(replans=state.replans + 1)
+        state = _update(state, replans=state.replans + 1)
     if not steps:
         # Already at the goal by the path belief, though the crossroad belief is not
         # yet confident: go on localizing.
@@ -455,7 +486,7 @@ def _replan_go(state: PilotState, goal: Goal, here: _Crossroad) -> _Next:
 def _take(state: PilotState, steps: tuple[Step, ...]) -> tuple[PilotState, Action]:
     """The first of ``steps``; the rest become the queue."""
     step = steps[0]
-    return state._replace(queue=steps[1:], expect=step.depart_on), step.action
+    return _update(state, queue=steps[1:], expect=step.depart_on), step.action
 
 
 def _follow(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
@@ -468,7 +499,7 @@ def _follow(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
     queue, belief = state.queue, here.belief
     if queue and queue[0].arrive_on == belief.path:
         step = queue[0]
-        return state._replace(queue=queue[1:], expect=step.depart_on, on_chain=True), step.action
+        return _update(state, queue=queue[1:], expect=step.depart_on, on_chain=True), step.action
     if not queue and state.on_chain and belief.path == state.expect:
         return state, None
     # Off the chain. The chain path to get onto: the one just missed (the last chain
@@ -478,11 +509,11 @@ def _follow(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
     else:
         target = state.missed or leg.end_path
     assert target is not None
-    state = state._replace(missed=target, on_chain=False)
+    state = _update(state, missed=target, on_chain=False)
     if belief.p_path < here.config.confidence:
         localizing, action = _localize(state, here)
         # Keep the chain and the path to rejoin it: localizing does not give them up.
-        return localizing._replace(queue=queue), action
+        return _update(localizing, queue=queue), action
     return _rejoin(state, target, here)
 
 
@@ -496,13 +527,13 @@ def _rejoin(state: PilotState, target: str, here: _Crossroad) -> _Next:
         assert turn is not None
         _note_replan(here, state, steps=1)
         # The queue still starts with the step after ``target``: re-driving it rejoins it.
-        state = state._replace(expect=target, on_chain=True, missed=None, replans=state.replans + 1)
+        state = _update(state, expect=target, on_chain=True, missed=None, replans=state.replans + 1)
         return state, Action.for_turn(turn)
     detour = here.replan(belief.path, Goal(origin))
     if not detour:
         return _localize(state, here)
     _note_replan(here, state, steps=len(detour) + 1)
-    state = state._replace(expect=detour[0].depart_on, on_chain=False, replans=state.replans + 1)
+    state = _update(state, expect=detour[0].depart_on, on_chain=False, replans=state.replans + 1)
     return state, detour[0].action
 
 
@@ -524,7 +555,7 @@ def _localize(state: PilotState, here: _Crossroad) -> tuple[PilotState, Action]:
         PilotEventKind.LOCALIZE, believed=belief.path, p=round(belief.p_path, 4), action=action.word
     )
     # The plan no longer applies from an unknown place; replan once confident.
-    return state._replace(queue=(), expect=None, localize_steps=state.localize_steps + 1), action
+    return _update(state, queue=(), expect=None, localize_steps=state.localize_steps + 1), action
 
 
 _Handler = Callable[[PilotState, Leg, _Crossroad], _Next]
@@ -561,7 +592,7 @@ def _localize_action(the_map: Map, believed: str, config: PilotConfig) -> Action
 
 def _count_via(state: PilotState, goal: Goal, belief: Belief, config: PilotConfig) -> PilotState:
     if state.via_done < len(goal.via) and _at(belief, goal.via[state.via_done], config):
-        return state._replace(via_done=state.via_done + 1)
+        return _update(state, via_done=state.via_done + 1)
     return state
 
 
