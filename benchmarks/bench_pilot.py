@@ -14,7 +14,9 @@ crossroad's belief and true path; those crossroads are then replayed through
 solved once, but what it memoizes of them and of routes afresh, so one repeat does
 not warm the next), and each decision is checked against the
 recorded one (the replay decides exactly what the trial decided). Prints the median
-and range of microseconds per crossroad over the repeats, wall and CPU.
+and range of CPU microseconds per crossroad over the repeats: a first pass, and the
+same crossroads again through the same pilot (a long dry-run meets mostly paths its
+pilot has met before; the first pass is the worst case).
 
     .venv/bin/python benchmarks/bench_pilot.py [--grid 100] [--repeats 7]
         [--paper-trials 300] [--grid-trials 6]
@@ -79,18 +81,15 @@ def _fresh_pilot(run: DryRun) -> Pilot:
     return Pilot(legs, run.the_map, make_replanner(run.the_map), run.config)
 
 
-def _replay(run: DryRun, trials: list[Recorded]) -> tuple[float, float, int]:
-    """Every recorded crossroad through a fresh pilot: (wall s, CPU s, crossroads)."""
-    pilot = _fresh_pilot(run)
+def _replay(pilot: Pilot, run: DryRun, trials: list[Recorded]) -> tuple[float, float]:
+    """Every recorded crossroad through ``pilot``: (wall s, CPU s)."""
     first = run.first_state()
-    count = 0
     wall, cpu = time.perf_counter(), time.process_time()
     for trial in trials:
         trip = Trip(first)
         for belief, true_path in zip(trial.beliefs, trial.true_paths, strict=True):
             crossroad(pilot, trip, belief, true_path)
-        count += len(trial.beliefs)
-    return time.perf_counter() - wall, time.process_time() - cpu, count
+    return time.perf_counter() - wall, time.process_time() - cpu
 
 
 def _check(run: DryRun, trials: list[Recorded]) -> None:
@@ -106,23 +105,27 @@ def _check(run: DryRun, trials: list[Recorded]) -> None:
                 raise SystemExit(f"replay decided {got}, the trial {want}")
 
 
+def _line(what: str, us: list[float]) -> str:
+    return f"{what} {statistics.median(us):.2f} us ({min(us):.2f}-{max(us):.2f})"
+
+
 def measure(name: str, run: DryRun, seeds: range, repeats: int) -> None:
     recorded_at = time.perf_counter()
     trials = [Recorded.of(run.trial(seed, keep_reports=True)) for seed in seeds]
     recorded_s = time.perf_counter() - recorded_at
     _check(run, trials)
-    walls, cpus = [], []
-    count = 0
+    count = sum(len(trial.beliefs) for trial in trials)
+    times: dict[str, list[float]] = {"cold": [], "warm": []}
     for _ in range(repeats):
-        wall_s, cpu_s, count = _replay(run, trials)
-        walls.append(wall_s / count * 1e6)
-        cpus.append(cpu_s / count * 1e6)
+        pilot = _fresh_pilot(run)
+        for kind in times:  # the same pilot again: what it has read, it has
+            _, cpu_s = _replay(pilot, run, trials)
+            times[kind].append(cpu_s / count * 1e6)
     print(
         f"{name}: {len(trials)} trials, {count} crossroads "
         f"[recorded in {recorded_s:.1f} s, not timed]\n"
-        f"  decision per crossroad: wall {statistics.median(walls):.2f} us "
-        f"({min(walls):.2f}-{max(walls):.2f}), cpu {statistics.median(cpus):.2f} us "
-        f"({min(cpus):.2f}-{max(cpus):.2f})",
+        f"  decision per crossroad, cpu: {_line('first pass', times['cold'])}, "
+        f"{_line('again', times['warm'])}",
         flush=True,
     )
 

@@ -7,12 +7,11 @@ path the robot may be arriving on, solved once per goal when the legs are built.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import NamedTuple
-
-import numpy as np
 
 from roomba_dsl.map.model import Action
 from roomba_dsl.mission.policy import (
@@ -56,14 +55,14 @@ class LegPolicy:
 
     def _read(self, arrive_on: str, stage: int) -> Move:
         policy, table = self.policy, self.policy.table
-        reachable = bool(np.isfinite(policy.expected_cost(arrive_on, stage)))
-        action = policy.action(arrive_on, stage)
-        if action is None:
+        reachable = math.isfinite(policy.expected_cost(arrive_on, stage))
+        s = table.index[arrive_on]  # expected_cost has checked the name
+        a = int(policy.choice[stage, s])
+        if a < 0:
             return Move(reachable, None, None)
         # The outcome the action intends is the branch of its turn (as Map.depart_for).
-        s = table.index[arrive_on]
-        departs = int(table.succ[table.intended[ACTIONS.index(action), s], s])
-        return Move(reachable, action, table.names[departs])
+        departs = int(table.succ[table.intended[a, s], s])
+        return Move(reachable, ACTIONS[a], table.names[departs])
 
 
 def policy_budget(policies: Sequence[GoPolicy], start: str, quantile: float) -> int | None:

@@ -129,9 +129,13 @@ class PilotConfig:
     localize_action: Action = Action.FORWARD
 
 
-@dataclass(frozen=True, slots=True)
-class Belief:
-    """What the filter says at a crossroad, reduced to what the pilot decides on."""
+class Belief(NamedTuple):
+    """What the filter says at a crossroad, reduced to what the pilot decides on.
+
+    A NamedTuple, as :class:`PilotState` is and for the same reason: the lock-step
+    Monte Carlo makes one for every trial at every crossroad, in half the time a frozen
+    dataclass takes (0.5 against 1.0 µs).
+    """
 
     path: str
     p_path: float
