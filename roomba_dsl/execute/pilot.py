@@ -457,7 +457,7 @@ def _go_by_policy(state: PilotState, policy: LegPolicy, goal: Goal, here: _Cross
             p=round(belief.p_path, 4),
             action=action.word,
         )
-        state = _update(state, replans=state.replans + 1)
+        return _update(state, expect=departs_on, replans=state.replans + 1), action
     return _update(state, expect=departs_on), action
 
 
@@ -513,31 +513,33 @@ def _follow(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
     else:
         target = state.missed or leg.end_path
     assert target is not None
-    state = _update(state, missed=target, on_chain=False)
     if belief.p_path < here.config.confidence:
         localizing, action = _localize(state, here)
         # Keep the chain and the path to rejoin it: localizing does not give them up.
-        return _update(localizing, queue=queue), action
+        return _update(localizing, queue=queue, missed=target, on_chain=False), action
     return _rejoin(state, target, here)
 
 
 def _rejoin(state: PilotState, target: str, here: _Crossroad) -> _Next:
     """Confidently off the chain: turn onto ``target`` if it starts here, else head for
-    the crossroad it starts at."""
+    the crossroad it starts at (``target`` is then the path missed, off the chain)."""
     belief, the_map = here.belief, here.the_map
     origin = the_map.directed_paths[target].origin
+    replans = state.replans + 1
     if the_map.directed_paths[belief.path].destination == origin:
         turn = the_map.turn(belief.path, target)
         assert turn is not None
         _note_replan(here, state, steps=1)
         # The queue still starts with the step after ``target``: re-driving it rejoins it.
-        state = _update(state, expect=target, on_chain=True, missed=None, replans=state.replans + 1)
+        state = _update(state, expect=target, on_chain=True, missed=None, replans=replans)
         return state, Action.for_turn(turn)
     detour = here.replan(belief.path, Goal(origin))
     if not detour:
-        return _localize(state, here)
+        localizing, action = _localize(state, here)
+        return _update(localizing, missed=target, on_chain=False), action
     _note_replan(here, state, steps=len(detour) + 1)
-    state = _update(state, expect=detour[0].depart_on, on_chain=False, replans=state.replans + 1)
+    expect = detour[0].depart_on
+    state = _update(state, expect=expect, on_chain=False, missed=target, replans=replans)
     return state, detour[0].action
 
 
