@@ -20,6 +20,7 @@ from roomba_dsl.mission.policy import (
     crossroads_distribution,
     give_up_budget,
     p_done_within,
+    settled_budget,
     solve_goal,
 )
 from roomba_dsl.mission.route import plan_route
@@ -277,6 +278,31 @@ def test_budget_is_the_quantile_of_the_distribution(paper_map: Map) -> None:
     assert budget is not None
     assert p_done_within(pmf, budget) >= 0.999 > p_done_within(pmf, budget - 1)
     assert give_up_budget(pmf[:3], 0.999) is None
+
+
+@pytest.mark.parametrize("goals", [("C",), ("C", "B", "A", "B"), ("A", "C")])
+def test_a_budget_read_off_a_longer_distribution_is_the_budget(
+    paper_map: Map, goals: tuple[str, ...]
+) -> None:
+    """The outlook's distribution (to 1 - 1e-6) settles the pilot's budget (to 0.999)
+    where its truncation cannot move it, and says so where it might."""
+    legs = [solve_goal(paper_map, Goal(g)) for g in goals]
+    longer_until = 1.0 - 1e-6
+    settled = 0
+    for start in sorted(paper_map.directed_paths):
+        want = give_up_budget(crossroads_distribution(legs, start, until=0.999), 0.999)
+        longer = crossroads_distribution(legs, start, until=longer_until)
+        got = settled_budget(longer, longer_until, 0.999)
+        assert got in (None, want), start
+        settled += got is not None
+    assert settled >= len(paper_map.directed_paths) // 2
+
+
+def test_a_budget_on_the_edge_of_a_truncation_is_not_settled() -> None:
+    exact = np.array([0.5, 0.499, 0.001])  # reaches 0.999 exactly at 1
+    assert settled_budget(exact, 1.0 - 1e-6, 0.999) is None
+    assert settled_budget(np.array([0.5, 0.3, 0.2]), 1.0 - 1e-6, 0.999) == 2
+    assert settled_budget(np.array([0.5, 0.3, 0.2]), 0.99, 0.999) is None  # to less mass
 
 
 def test_known_position_runs_on_the_simulator_match_the_distribution(paper_map: Map) -> None:

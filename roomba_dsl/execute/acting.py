@@ -10,16 +10,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
-from typing import NamedTuple
+from typing import NamedTuple, TypeAlias
 
 from roomba_dsl.map.model import Action
 from roomba_dsl.mission.policy import (
     GoPolicy,
     crossroads_distribution,
     give_up_budget,
+    settled_budget,
 )
-from roomba_dsl.mission.turn_table import ACTIONS
+from roomba_dsl.mission.turn_table import ACTIONS, FloatArray
 
 
 class Move(NamedTuple):
@@ -68,11 +68,33 @@ class LegPolicy:
 def policy_budget(policies: Sequence[GoPolicy], start: str, quantile: float) -> int | None:
     """The crossroads within which ``policies``, one after the other, finish with
     probability ``quantile`` from ``start``, the position known (their distribution)."""
-    return _budget(tuple(policies), start, quantile)
+    key = (tuple(policies), start, quantile)
+    if key not in _BUDGETS:
+        pmf = crossroads_distribution(key[0], start, until=quantile)
+        _remember(key, give_up_budget(pmf, quantile))
+    return _BUDGETS[key]
 
 
-@lru_cache(maxsize=64)
-def _budget(policies: tuple[GoPolicy, ...], start: str, quantile: float) -> int | None:
-    # Memoized: every trial of a dry-run starts the same mission from the same place.
-    pmf = crossroads_distribution(policies, start, until=quantile)
-    return give_up_budget(pmf, quantile)
+def note_distribution(
+    policies: Sequence[GoPolicy], start: str, pmf: FloatArray, until: float, quantile: float
+) -> None:
+    """Tell :func:`policy_budget` the distribution ``pmf`` of ``policies`` from ``start``
+    to ``until`` (a caller that needs it to more mass, as the outlook does): where it
+    settles the budget (:func:`settled_budget`), no second distribution is computed."""
+    budget = settled_budget(pmf, until, quantile)
+    if budget is not None:
+        _remember((tuple(policies), start, quantile), budget)
+
+
+_BudgetKey: TypeAlias = tuple[tuple[GoPolicy, ...], str, float]
+_BUDGETS: dict[_BudgetKey, int | None] = {}
+"""Budgets by their policies (the objects), start and quantile: every trial of a
+dry-run starts the same mission from the same place, and on a large map the
+distribution takes seconds."""
+_KEPT_BUDGETS = 64
+
+
+def _remember(key: _BudgetKey, budget: int | None) -> None:
+    if len(_BUDGETS) >= _KEPT_BUDGETS:  # the oldest goes: it holds its policies' arrays
+        del _BUDGETS[next(iter(_BUDGETS))]
+    _BUDGETS[key] = budget

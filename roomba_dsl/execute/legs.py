@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from roomba_dsl.errors import PlanError, UsageError
-from roomba_dsl.execute.acting import LegPolicy
+from roomba_dsl.execute.acting import LegPolicy, note_distribution
 from roomba_dsl.execute.pilot import Leg, LegKind, PilotConfig, Replanner, initial_state
 from roomba_dsl.map.model import Map
 from roomba_dsl.mission.model import (
@@ -116,7 +116,9 @@ def closed_loop_outlook(
     if plan.start is None or not policies or len(policies) != drives:
         return None
     config = config or PilotConfig()
-    budget = initial_state(legs, config, start=plan.start).budget
     pmf = crossroads_distribution(policies, plan.start, until=OUTLOOK_MASS)
+    # The budget's own distribution (to less mass) only where this one cannot settle it.
+    note_distribution(policies, plan.start, pmf, OUTLOOK_MASS, config.budget_quantile)
+    budget = initial_state(legs, config, start=plan.start).budget
     mean = float(np.dot(np.arange(pmf.shape[0]), pmf) / max(float(pmf.sum()), 1e-300))
     return Outlook(mean, budget, p_done_within(pmf, budget - 1))

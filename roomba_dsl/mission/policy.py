@@ -778,6 +778,36 @@ def give_up_budget(pmf: FloatArray, quantile: float = 0.999) -> int | None:
     return int(reached[0]) if reached.size else None
 
 
+ROUNDING = 1e-10
+"""What two sums of the same probabilities in other orders may differ by (far more
+than the float error of a cumulative sum of 100,000 terms)."""
+
+
+def settled_budget(pmf: FloatArray, until: float, quantile: float = 0.999) -> int | None:
+    """:func:`give_up_budget` of the distribution to ``quantile``, read off ``pmf``, the
+    same policies' distribution to ``until`` >= ``quantile``, where it is certain; None
+    where the two truncations might disagree on it (then compute that one).
+
+    Each distribution's cumulative sum is at most ``TRUNCATION * (1 - until)`` below the
+    exact one and never above it (:func:`crossroads_distribution`); so the distribution
+    to ``quantile`` crosses it at the first ``n`` where ``pmf``'s sum clears it by that
+    bound, unless ``pmf``'s sum one crossroad earlier, plus its own bound, reaches it.
+    """
+    if until < quantile:
+        return None
+    cdf = np.cumsum(pmf)
+    threshold = quantile - 1e-12  # as give_up_budget reads it
+    loose = TRUNCATION * (1.0 - quantile) + ROUNDING
+    tight = TRUNCATION * (1.0 - until) + ROUNDING
+    reached = np.flatnonzero(cdf - loose >= threshold)
+    if not reached.size:
+        return None
+    n = int(reached[0])
+    if n > 0 and cdf[n - 1] + tight >= threshold:
+        return None
+    return n
+
+
 def p_done_within(pmf: FloatArray, crossroads: int) -> float:
     """p(the legs are done within ``crossroads`` crossroads)."""
     return float(np.sum(pmf[: max(0, crossroads) + 1]))
