@@ -9,17 +9,23 @@ the trip records it). Two missions, as the dry-run figures use them:
   builds it (its legs act through their policies).
 
 Seeded single trials (:meth:`DryRun.trial` with reports, not timed) give each
-crossroad's belief and true path; those crossroads are then replayed through
-``crossroad`` from the first state, each repeat with a fresh pilot (the policies
-solved once, but what it memoizes of them and of routes afresh, so one repeat does
-not warm the next), and each decision is checked against the
-recorded one (the replay decides exactly what the trial decided). Prints the median
-and range of CPU microseconds per crossroad over the repeats: a first pass, and the
-same crossroads again through the same pilot (a long dry-run meets mostly paths its
-pilot has met before; the first pass is the worst case).
+crossroad's belief and true path. Those crossroads are replayed through ``crossroad``
+from the first state, and each decision is checked against the recorded one (the
+replay decides exactly what the trial decided). Each repeat takes a fresh pilot: the
+policies solved once, but what it memoizes of them and of routes read afresh. Prints
+the median and range of CPU microseconds per crossroad over the repeats: a first pass
+(the worst case), and the same crossroads again through the same pilot (a long dry-run
+meets mostly paths its pilot has met before). The beliefs are made before timing, so
+the figure leaves out making them (:class:`Belief`).
 
     .venv/bin/python benchmarks/bench_pilot.py [--grid 100] [--repeats 7]
         [--paper-trials 300] [--grid-trials 6]
+
+Measured (CPU, median of 7 repeats, two runs each, load 4-7 on 2 cores; "before" is
+main 9f54009 under the same script, ``PYTHONPATH`` on an export of it): paper-table3
+5.66 and 5.94 µs before, 4.30-4.77 µs after; 10 goals on 100x100, 10.7 and 9.7 µs
+before, 4.5 µs again after (6.7-7.0 µs on the first pass, which reads each policy
+move once).
 """
 
 from __future__ import annotations
