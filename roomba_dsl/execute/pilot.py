@@ -45,7 +45,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import Enum
-from typing import NamedTuple, TypeAlias
+from typing import NamedTuple, TypeAlias, TypedDict, Unpack
 
 from roomba_dsl.execute.acting import LegPolicy, policy_budget
 from roomba_dsl.execute.events import PilotEvent, PilotEventKind
@@ -56,6 +56,8 @@ from roomba_dsl.mission.policy import GoPolicy
 
 class LegKind(Enum):
     """What one part of a compiled mission asks for."""
+
+    __hash__ = object.__hash__  # the pilot dispatches on it at every crossroad (as Turn)
 
     GO = "go"
     """Reach a goal crossroad (through `via` crossroads), replanning when needed."""
@@ -97,6 +99,8 @@ Replanner = Callable[[str, Goal], "tuple[Step, ...] | None"]
 class Outcome(Enum):
     """How a mission run ended."""
 
+    __hash__ = object.__hash__  # members are singletons: hashed by identity (as Turn)
+
     SUCCESS = "success"
     """Every leg done."""
     GAVE_UP = "gave_up"
@@ -125,9 +129,13 @@ class PilotConfig:
     localize_action: Action = Action.FORWARD
 
 
-@dataclass(frozen=True, slots=True)
-class Belief:
-    """What the filter says at a crossroad, reduced to what the pilot decides on."""
+class Belief(NamedTuple):
+    """What the filter says at a crossroad, reduced to what the pilot decides on.
+
+    A NamedTuple, as :class:`PilotState` is and for the same reason: the lock-step
+    Monte Carlo makes one for every trial at every crossroad, in half the time a frozen
+    dataclass takes (0.5 against 1.0 µs).
+    """
 
     path: str
     p_path: float
@@ -141,7 +149,8 @@ class PilotState(NamedTuple):
     A NamedTuple, not a frozen dataclass (immutable all the same): the pilot makes two
     or three new states at every crossroad, and ``_replace`` builds one in a quarter of
     the time ``dataclasses.replace`` takes (measured 2.0 against 7.6 µs), which made the
-    lock-step Monte Carlo about 10 % faster in one process.
+    lock-step Monte Carlo about 10 % faster in one process; :func:`_update` builds one
+    in half the time of ``_replace``.
     """
 
     leg: int = 0
@@ -159,6 +168,36 @@ class PilotState(NamedTuple):
     """FOLLOW legs: ``expect`` is a path of the chain (not of a detour back to it)."""
     missed: str | None = None
     """FOLLOW legs, on a detour: the chain path the robot must get onto next."""
+
+
+class _Changes(TypedDict, total=False):
+    """Fields of a :class:`PilotState` to change (:func:`_update`), as it types them."""
+
+    leg: int
+    queue: tuple[Step, ...]
+    via_done: int
+    crossroads: int
+    budget: int
+    replans: int
+    localize_steps: int
+    leg_started: bool
+    drive_index: int
+    expect: str | None
+    on_chain: bool
+    missed: str | None
+
+
+_FIELD_INDEX = {name: i for i, name in enumerate(PilotState._fields)}
+
+
+def _update(state: PilotState, **changes: Unpack[_Changes]) -> PilotState:
+    """``state._replace(**changes)``, in half the time: ``_replace`` looks every field
+    up in the changes, this only the changed ones (two or three states a crossroad, at
+    every crossroad of every trial)."""
+    values: list[object] = list(state)
+    for name, value in changes.items():
+        values[_FIELD_INDEX[name]] = value
+    return PilotState._make(values)
 
 
 @dataclass(frozen=True, slots=True)
@@ -254,10 +293,17 @@ class _Crossroad:
 
     def decision(self, what: Action | Outcome) -> Decision:
         """The one place a Decision is made: the action or the end, with the notes."""
+        if not (self.events or self.waits or self.leg_ends) and what in _PLAIN:
+            return _PLAIN[what]  # most crossroads: an action and nothing to note
         waits, events, ends = tuple(self.waits), tuple(self.events), tuple(self.leg_ends)
         if isinstance(what, Action):
             return Decision(what, None, waits, events, ends)
         return Decision(None, what, waits, events, ends)
+
+
+_PLAIN: dict[Action | Outcome, Decision] = {action: Decision(action) for action in Action}
+"""The decision to take an action with nothing else to note, one per action (a
+Decision is a value, so every crossroad that decides just that shares it)."""
 
 
 _Next: TypeAlias = tuple[PilotState, Action | Outcome | None]
@@ -287,7 +333,7 @@ def decide(
         The new state and the decision.
     """
     here = _Crossroad(belief, the_map, replan, config)
-    state = state._replace(crossroads=state.crossroads + 1)
+    state = _update(state, crossroads=state.crossroads + 1)
     if state.crossroads > state.budget:
         leg = legs[state.leg] if state.leg < len(legs) else None
         here.note(
@@ -301,14 +347,14 @@ def decide(
     while state.leg < len(legs):
         leg = legs[state.leg]
         if not state.leg_started:
-            state = state._replace(
-                queue=leg.steps, via_done=0, drive_index=0, leg_started=True, on_chain=True
+            state = _update(
+                state, queue=leg.steps, via_done=0, drive_index=0, leg_started=True, on_chain=True
             )
         state, what = handlers[leg.kind](state, leg, here)
         if what is not None:
             return state, here.decision(what)
         here.leg_ends.append(state.leg)
-        state = state._replace(leg=state.leg + 1, leg_started=False)
+        state = _update(state, leg=state.leg + 1, leg_started=False)
     return state, here.decision(Outcome.SUCCESS)
 
 
@@ -362,7 +408,7 @@ def _drive(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
         return state, None
     action = leg.actions[state.drive_index]
     here.note(PilotEventKind.DRIVE, action=action.word)
-    return state._replace(drive_index=state.drive_index + 1, expect=None), action
+    return _update(state, drive_index=state.drive_index + 1, expect=None), action
 
 
 def _open_loop(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
@@ -370,7 +416,7 @@ def _open_loop(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
     if not state.queue:
         return state, None
     step, rest = state.queue[0], state.queue[1:]
-    return state._replace(queue=rest), step.action
+    return _update(state, queue=rest), step.action
 
 
 def _go(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
@@ -393,14 +439,14 @@ def _go(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
 def _go_by_policy(state: PilotState, policy: LegPolicy, goal: Goal, here: _Crossroad) -> _Next:
     """A `go` leg through its policy: the believed path's action when confident, else
     localize."""
-    belief, stage = here.belief, state.via_done
+    belief = here.belief
     if belief.p_path < here.config.confidence:
         # Unsure: localize (see the module docstring for why not the policy's actions).
         return _localize(state, here)
-    if not policy.reachable(belief.path, stage):
+    reachable, action, departs_on = policy.move(belief.path, state.via_done)
+    if not reachable:
         here.note(PilotEventKind.UNREACHABLE, **{"from": belief.path, "goal": goal.crossroad})
         return state, Outcome.UNREACHABLE
-    action = policy.action(belief.path, stage)
     if action is None:  # at the goal by the path belief; the crossroad belief is not sure yet
         return _localize(state, here)
     if state.expect is not None and state.expect != belief.path:
@@ -411,9 +457,8 @@ def _go_by_policy(state: PilotState, policy: LegPolicy, goal: Goal, here: _Cross
             p=round(belief.p_path, 4),
             action=action.word,
         )
-        state = state._replace(replans=state.replans + 1)
-    departs = here.the_map.depart_for(belief.path, action.intended_turn)
-    return state._replace(expect=departs.name if departs else None), action
+        return _update(state, expect=departs_on, replans=state.replans + 1), action
+    return _update(state, expect=departs_on), action
 
 
 def _replan_go(state: PilotState, goal: Goal, here: _Crossroad) -> _Next:
@@ -434,7 +479,7 @@ def _replan_go(state: PilotState, goal: Goal, here: _Crossroad) -> _Next:
         steps=len(steps),
     )
     if expected:
-        state = state._replace(replans=state.replans + 1)
+        state = _update(state, replans=state.replans + 1)
     if not steps:
         # Already at the goal by the path belief, though the crossroad belief is not
         # yet confident: go on localizing.
@@ -445,7 +490,7 @@ def _replan_go(state: PilotState, goal: Goal, here: _Crossroad) -> _Next:
 def _take(state: PilotState, steps: tuple[Step, ...]) -> tuple[PilotState, Action]:
     """The first of ``steps``; the rest become the queue."""
     step = steps[0]
-    return state._replace(queue=steps[1:], expect=step.depart_on), step.action
+    return _update(state, queue=steps[1:], expect=step.depart_on), step.action
 
 
 def _follow(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
@@ -458,7 +503,7 @@ def _follow(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
     queue, belief = state.queue, here.belief
     if queue and queue[0].arrive_on == belief.path:
         step = queue[0]
-        return state._replace(queue=queue[1:], expect=step.depart_on, on_chain=True), step.action
+        return _update(state, queue=queue[1:], expect=step.depart_on, on_chain=True), step.action
     if not queue and state.on_chain and belief.path == state.expect:
         return state, None
     # Off the chain. The chain path to get onto: the one just missed (the last chain
@@ -468,31 +513,33 @@ def _follow(state: PilotState, leg: Leg, here: _Crossroad) -> _Next:
     else:
         target = state.missed or leg.end_path
     assert target is not None
-    state = state._replace(missed=target, on_chain=False)
     if belief.p_path < here.config.confidence:
         localizing, action = _localize(state, here)
         # Keep the chain and the path to rejoin it: localizing does not give them up.
-        return localizing._replace(queue=queue), action
+        return _update(localizing, queue=queue, missed=target, on_chain=False), action
     return _rejoin(state, target, here)
 
 
 def _rejoin(state: PilotState, target: str, here: _Crossroad) -> _Next:
     """Confidently off the chain: turn onto ``target`` if it starts here, else head for
-    the crossroad it starts at."""
+    the crossroad it starts at (``target`` is then the path missed, off the chain)."""
     belief, the_map = here.belief, here.the_map
     origin = the_map.directed_paths[target].origin
+    replans = state.replans + 1
     if the_map.directed_paths[belief.path].destination == origin:
         turn = the_map.turn(belief.path, target)
         assert turn is not None
         _note_replan(here, state, steps=1)
         # The queue still starts with the step after ``target``: re-driving it rejoins it.
-        state = state._replace(expect=target, on_chain=True, missed=None, replans=state.replans + 1)
+        state = _update(state, expect=target, on_chain=True, missed=None, replans=replans)
         return state, Action.for_turn(turn)
     detour = here.replan(belief.path, Goal(origin))
     if not detour:
-        return _localize(state, here)
+        localizing, action = _localize(state, here)
+        return _update(localizing, missed=target, on_chain=False), action
     _note_replan(here, state, steps=len(detour) + 1)
-    state = state._replace(expect=detour[0].depart_on, on_chain=False, replans=state.replans + 1)
+    expect = detour[0].depart_on
+    state = _update(state, expect=expect, on_chain=False, missed=target, replans=replans)
     return state, detour[0].action
 
 
@@ -514,7 +561,7 @@ def _localize(state: PilotState, here: _Crossroad) -> tuple[PilotState, Action]:
         PilotEventKind.LOCALIZE, believed=belief.path, p=round(belief.p_path, 4), action=action.word
     )
     # The plan no longer applies from an unknown place; replan once confident.
-    return state._replace(queue=(), expect=None, localize_steps=state.localize_steps + 1), action
+    return _update(state, queue=(), expect=None, localize_steps=state.localize_steps + 1), action
 
 
 _Handler = Callable[[PilotState, Leg, _Crossroad], _Next]
@@ -551,7 +598,7 @@ def _localize_action(the_map: Map, believed: str, config: PilotConfig) -> Action
 
 def _count_via(state: PilotState, goal: Goal, belief: Belief, config: PilotConfig) -> PilotState:
     if state.via_done < len(goal.via) and _at(belief, goal.via[state.via_done], config):
-        return state._replace(via_done=state.via_done + 1)
+        return _update(state, via_done=state.via_done + 1)
     return state
 
 
