@@ -5,15 +5,18 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from roomba_dsl.cli.args import OUTPUT_FILE, SEED, GridSize
-from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
+from roomba_dsl.cli.render import print_diagnostics
 from roomba_dsl.errors import Diagnostic, MapError, Severity, UsageError
 from roomba_dsl.fileio import read_input_bytes, write_text_atomic
 from roomba_dsl.map.load import load_map, load_map_with_warnings
 from roomba_dsl.map.model import Turn
 from roomba_dsl.map.yamlio import MAX_BYTES, dump_yaml
+
+if TYPE_CHECKING:  # numpy behind it: loaded only for --lookalikes
+    from roomba_dsl.cli.lookalike_list import Listing
 
 MAX_GRID_SIDE = 1000
 """The most rows, and columns, `map generate` makes."""
@@ -44,6 +47,12 @@ def register(top: Any, groups: dict[str, Any]) -> None:
         "--mission",
         metavar="MISSION",
         help="check the crossroads this mission must confirm instead of the stations",
+    )
+    p.add_argument(
+        "--lookalikes",
+        action="store_true",
+        help="list the classes of directed paths no history of 5 segments tells apart, and "
+        "warn (W503) where no history however long does",
     )
     p.add_argument("--profile", metavar="FILE", help="robot profile YAML (default Roomba 521)")
     p.set_defaults(handler=_validate)
@@ -85,14 +94,17 @@ def register(top: Any, groups: dict[str, Any]) -> None:
 
 def _validate(args: argparse.Namespace) -> int:
     every: list[Diagnostic] = []
+    listings: list[dict[str, Any]] = []
     unreadable = False
     for file in args.maps:
         try:
-            diags, proposal = _validate_one(file, args)
+            diags, proposal, listing = _validate_one(file, args)
         except UsageError as exc:
             unreadable = True
-            diags, proposal = [Diagnostic("M000", str(exc))], None
+            diags, proposal, listing = [Diagnostic("M000", str(exc))], None, None
         every.extend(diags)
+        if listing is not None:
+            listings.append(listing.to_json())
         if not args.json:
             if diags:
                 print_diagnostics(diags)
@@ -100,8 +112,13 @@ def _validate(args: argparse.Namespace) -> int:
                 print(f"{file}: ok" + (f" ({len(diags)} warning(s))" if diags else ""))
             if proposal is not None:
                 sys.stdout.write(proposal)
+            if listing is not None:
+                sys.stdout.write(listing.text())
     if args.json:
-        print(diagnostics_json(every))
+        found = [d.to_json() for d in every]
+        # With --lookalikes the listing rides along: an object, not the plain list.
+        shown = {"diagnostics": found, "lookalikes": listings} if args.lookalikes else found
+        print(json.dumps(shown, indent=2))
     if unreadable:
         return 2
     errors = [d for d in every if d.severity is Severity.ERROR]
@@ -113,9 +130,12 @@ def _validate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _validate_one(file: str, args: argparse.Namespace) -> tuple[list[Diagnostic], str | None]:
+def _validate_one(
+    file: str, args: argparse.Namespace
+) -> tuple[list[Diagnostic], str | None, Listing | None]:
     """The diagnostics of one map file: its problems, or, for a valid map, the places
-    the robot may not confirm (W501); and the proposed marks when asked for."""
+    the robot may not confirm (W501); the proposed marks and the lookalike paths when
+    asked for."""
     from roomba_dsl.localize.profile import load_profile
 
     profile = load_profile(args.profile)
@@ -123,7 +143,7 @@ def _validate_one(file: str, args: argparse.Namespace) -> tuple[list[Diagnostic]
     try:
         the_map, warnings = load_map_with_warnings(file, data, profile.marks.layout)
     except MapError as exc:
-        return list(exc.diagnostics), None
+        return list(exc.diagnostics), None, None
     # numpy, the filter and the mission compiler only once there is a map to check.
     from roomba_dsl.cli.lookalikes import (
         lookalike_diagnostics,
@@ -131,6 +151,7 @@ def _validate_one(file: str, args: argparse.Namespace) -> tuple[list[Diagnostic]
         mission_span,
         proposed_marks_text,
         station_needs,
+        strictly,
     )
 
     needs, span = station_needs(the_map), None
@@ -144,7 +165,13 @@ def _validate_one(file: str, args: argparse.Namespace) -> tuple[list[Diagnostic]
     )
     diags = [*warnings, *lookalikes]
     proposal = proposed_marks_text(the_map, profile, needs) if args.propose_marks else None
-    return diags, proposal
+    listing = None
+    if args.lookalikes:
+        from roomba_dsl.cli.lookalike_list import lookalike_listing
+
+        listing = lookalike_listing(file, data, the_map, profile)
+        diags += strictly(listing.warnings) if args.strict else listing.warnings
+    return diags, proposal, listing
 
 
 _SCHEMAS = {
