@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -30,7 +31,7 @@ ARRIVE = 0.95
 THRESHOLD = math.log(ARRIVE / (1 - ARRIVE))
 
 
-def _even_grid(rows: int, cols: int, spacing_m: float = 2.0) -> Map:
+def _even_grid_document(rows: int, cols: int, spacing_m: float = 2.0) -> dict[str, Any]:
     """A generated grid with every spacing alike and no corner loops: a map with many
     symmetric places."""
     document = generate_grid(rows, cols, seed=0)
@@ -38,7 +39,11 @@ def _even_grid(rows: int, cols: int, spacing_m: float = 2.0) -> Map:
     for name, crossroad in document["crossroads"].items():
         row, col = (int(v) for v in name[1:].split("_"))
         crossroad["x"], crossroad["y"] = col * spacing_m, row * spacing_m
-    return map_from_document(document)
+    return document
+
+
+def _even_grid(rows: int, cols: int) -> Map:
+    return map_from_document(_even_grid_document(rows, cols))
 
 
 def _naive(model: LookalikeModel, depth: int) -> tuple[list[int], set[frozenset[str]]]:
