@@ -314,7 +314,8 @@ def test_map_files_get_the_validators_diagnostics(path: Path) -> None:
 @pytest.mark.parametrize("path", MAPS, ids=lambda p: p.name)
 def test_a_path_end_goes_to_its_crossroad(path: Path) -> None:
     text = path.read_text("utf-8")
-    assert is_map_text(text) and map_diagnostics(text, str(path)) == ()
+    # A shipped map has no errors; its warnings are validate's (W201: marks at dead ends).
+    assert is_map_text(text) and list(map_diagnostics(text, str(path))) == validate_map(str(path))
     lines = text.splitlines()
     ends = [
         (n, m)
@@ -330,3 +331,27 @@ def test_a_path_end_goes_to_its_crossroad(path: Path) -> None:
 
 def test_other_yaml_is_not_a_map() -> None:
     assert not is_map_text("name: ci\njobs: {}\n")
+
+
+def test_the_editor_checks_the_stations_of_maps_up_to_a_size(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    import json
+
+    from roomba_dsl.cli import main
+    from roomba_dsl.lsp.lookalikes import MAX_PATHS, checks_stations, station_warnings
+    from roomba_dsl.map.generate import generate_grid
+    from roomba_dsl.map.load import map_from_document
+
+    small = map_from_document(generate_grid(30, 30))
+    big = map_from_document(generate_grid(60, 60))
+    assert len(small.directed_paths) <= MAX_PATHS < len(big.directed_paths)
+    assert checks_stations(small) and not checks_stations(big)
+    lookalike = ROOT / "maps" / "lookalike.yaml"
+    text = lookalike.read_text("utf-8")
+    found = station_warnings(load_map_bytes(str(lookalike), text.encode()), text, str(lookalike))
+    assert main(["validate", "--json", str(lookalike)]) == 0
+    validated = json.loads(capsys.readouterr().out)
+    assert [(d.code, d.span.line if d.span else 0, d.message) for d in found] == [
+        (d["code"], d["line"], d["message"]) for d in validated
+    ]

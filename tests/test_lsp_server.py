@@ -18,7 +18,7 @@ from pytest_lsp import ClientServerConfig, LanguageClient
 
 from roomba_dsl.errors import DiagnosticsError
 from roomba_dsl.lsp.format import format_mission
-from roomba_dsl.map.load import load_map
+from roomba_dsl.map.load import load_map, validate_map
 from roomba_dsl.mission.compile import compile_mission
 from roomba_dsl.mission.load import compile_mission_file
 
@@ -249,7 +249,8 @@ def _applied(text: str, edits: Sequence[lsp.TextEdit]) -> str:
 async def test_an_example_map_is_clean_and_its_path_ends_lead_to_crossroads(
     client: LanguageClient, path: Path
 ) -> None:
-    assert await open_doc(client, path) == []
+    # No errors; the loader's warnings as validate gives them (the stations' come after).
+    assert codes(await open_doc(client, path)) == [d.code for d in validate_map(str(path))]
     lines = path.read_text("utf-8").splitlines()
     number = next(n for n, line in enumerate(lines) if "from: " in line)
     column = lines[number].index("from: ") + len("from: ")
@@ -423,6 +424,30 @@ async def test_a_map_being_edited_gets_its_semantic_diagnostics(
     assert found[0].range.start.line == number
     found = await change(client, path, text.replace("store: A", "store: Q"), 3)
     assert codes(found) == ["M210"]
+    close_doc(client, path)
+
+
+async def test_a_maps_stations_the_robot_may_not_confirm_are_warned_after_the_rest(
+    client: LanguageClient, tmp_path: Path
+) -> None:
+    path = tmp_path / "lookalike.yaml"
+    text = (ROOT / "maps" / "lookalike.yaml").read_text("utf-8")
+    path.write_text(text, "utf-8")
+    uri, mark = path.as_uri(), PUBLISHES[0].mark()
+    assert await open_doc(client, path) == []  # the loader's: nothing wrong
+    found = await PUBLISHES[0].wait(uri, mark, version=1, ready=lambda d: bool(d))
+    assert codes(found) == ["W501"]  # then the dock, as `validate` says it
+    assert found[0].severity == lsp.DiagnosticSeverity.Warning
+    assert text.splitlines()[found[0].range.start.line].strip().startswith("D:")
+    assert "looks like arriving at F on f1" in found[0].message
+    # Lay the proposed marks in the editor: the warning goes, the marks' W201 stay.
+    marked = (ROOT / "maps" / "lookalike-marked.yaml").read_text("utf-8")
+    expected = [d.code for d in validate_map(str(ROOT / "maps" / "lookalike-marked.yaml"))]
+    assert codes(await change(client, path, marked, 2)) == expected
+    mark = PUBLISHES[0].mark()
+    assert await change(client, path, text, 3) == []  # and back: W501 again, after the rest
+    found = await PUBLISHES[0].wait(uri, mark, version=3, ready=lambda d: bool(d))
+    assert codes(found) == ["W501"]
     close_doc(client, path)
 
 

@@ -2,17 +2,25 @@
 
 A ``.yaml`` file is taken for a map when it has a top-level ``version`` key (other YAML
 files get nothing from this server). Its diagnostics are the loader's, exactly as
-``roomba-dsl validate`` gives them, read from the editor's text, not the disk. The
-schema's (M0xx YAML, M1xx schema) can be left to yaml-language-server, which reads the
-same JSON Schema: then only the semantic ones (M2xx) are given here.
+``roomba-dsl validate`` gives them (its errors, or for a map that loads its warnings),
+read from the editor's text, not the disk. The schema's (M0xx YAML, M1xx schema) can be
+left to yaml-language-server, which reads the same JSON Schema: then only the semantic
+ones (M2xx) are given here. The stations' W501 come after (:mod:`roomba_dsl.lsp.lookalikes`).
 """
 
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 
 from roomba_dsl.errors import Diagnostic, MapError, RoombaDslError, Span
-from roomba_dsl.lsp.toolchain import Located, load_map_bytes, load_yaml
+from roomba_dsl.lsp.toolchain import (
+    DEFAULT_STRIPES,
+    Located,
+    Map,
+    load_map_with_warnings,
+    load_yaml,
+)
 
 _VERSION_KEY = re.compile(r"^version\s*:", re.MULTILINE)
 _SCHEMA_CODES = ("M0", "M1")
@@ -23,20 +31,33 @@ def is_map_text(text: str) -> bool:
     return _VERSION_KEY.search(text) is not None
 
 
-def map_diagnostics(text: str, file: str, *, schema: bool = True) -> tuple[Diagnostic, ...]:
-    """Every problem of the map ``text`` (named ``file``); ``schema=False`` keeps only
-    those the JSON Schema cannot find."""
+@dataclass(frozen=True, slots=True)
+class MapCheck:
+    """A map text's diagnostics, and the map when it loaded (for the stations' check)."""
+
+    diagnostics: tuple[Diagnostic, ...]
+    loaded: Map | None = None
+
+
+def map_check(text: str, file: str, *, schema: bool = True) -> MapCheck:
+    """Every problem of the map ``text`` (named ``file``): its errors, or its warnings
+    and the map; ``schema=False`` keeps only the errors the JSON Schema cannot find."""
     try:
-        load_map_bytes(file, text.encode("utf-8"))
+        the_map, warnings = load_map_with_warnings(file, text.encode("utf-8"), DEFAULT_STRIPES)
     except MapError as exc:
         found = exc.diagnostics
     except RoombaDslError as exc:
         found = (Diagnostic("M000", str(exc), Span(file, 1, 1)),)
     else:
-        return ()
+        return MapCheck(warnings, the_map)
     if schema:
-        return found
-    return tuple(d for d in found if not d.code.startswith(_SCHEMA_CODES))
+        return MapCheck(found)
+    return MapCheck(tuple(d for d in found if not d.code.startswith(_SCHEMA_CODES)))
+
+
+def map_diagnostics(text: str, file: str, *, schema: bool = True) -> tuple[Diagnostic, ...]:
+    """:func:`map_check`'s diagnostics."""
+    return map_check(text, file, schema=schema).diagnostics
 
 
 def crossroad_definition(text: str, file: str, line: int, column: int) -> Span | None:

@@ -41,8 +41,9 @@ from roomba_dsl.lsp.analysis import (
 from roomba_dsl.lsp.complete import ItemKind, complete
 from roomba_dsl.lsp.describe import NameKind
 from roomba_dsl.lsp.format import format_mission
+from roomba_dsl.lsp.lookalikes import checks_stations, station_warnings
 from roomba_dsl.lsp.lookup import definition, hover
-from roomba_dsl.lsp.mapfile import crossroad_definition, is_map_text, map_diagnostics
+from roomba_dsl.lsp.mapfile import MapCheck, crossroad_definition, is_map_text, map_check
 from roomba_dsl.lsp.maps import MapCache
 from roomba_dsl.lsp.symbols import Symbol, SymbolKind, symbols
 from roomba_dsl.lsp.tokens import tokenize
@@ -95,6 +96,8 @@ class _Session:
         self.dirty: set[str] = set()
         self.worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="roomba-dsl-check")
         self.schema_diagnostics = True
+        # Per map document: the text its stations were last checked for, and the W501s.
+        self.station_checks: dict[str, tuple[str, tuple[Diagnostic, ...]]] = {}
 
     # -- registration ----------------------------------------------------------------
 
@@ -175,6 +178,7 @@ class _Session:
         uri = params.text_document.uri
         self.analyses.pop(uri, None)
         self.plan_seconds.pop(uri, None)
+        self.station_checks.pop(uri, None)
         self.publish(uri, None, ())
 
     def on_watched_files(self, params: lsp.DidChangeWatchedFilesParams) -> None:
@@ -230,11 +234,27 @@ class _Session:
         if not is_map_text(text.text):
             self.publish(text.uri, text, ())
             return
-        found = await asyncio.get_running_loop().run_in_executor(
+        loop = asyncio.get_running_loop()
+        found = await loop.run_in_executor(
             self.worker, _map_check, text.text, text.path, self.schema_diagnostics
         )
-        if text.uri not in self.dirty:
-            self.publish(text.uri, text, found)
+        if text.uri in self.dirty:
+            return
+        self.publish(text.uri, text, found.diagnostics)
+        if found.loaded is None or not checks_stations(found.loaded):
+            return
+        # The stations' check costs up to a few tenths of a second: after the rest, and
+        # not at all when the user typed meanwhile (the newer text gets it).
+        checked = self.station_checks.get(text.uri)
+        if checked is not None and checked[0] == text.text:
+            stations = checked[1]
+        else:
+            stations = await loop.run_in_executor(
+                self.worker, station_warnings, found.loaded, text.text, text.path
+            )
+            self.station_checks[text.uri] = (text.text, stations)
+        if stations and text.uri not in self.dirty:
+            self.publish(text.uri, text, (*found.diagnostics, *stations))
 
     def current(self, uri: str) -> _Text | None:
         if uri not in self.server.workspace.text_documents:
@@ -396,8 +416,8 @@ class _Session:
             return []
 
 
-def _map_check(text: str, path: str, schema: bool) -> tuple[Diagnostic, ...]:
-    return map_diagnostics(text, path, schema=schema)
+def _map_check(text: str, path: str, schema: bool) -> MapCheck:
+    return map_check(text, path, schema=schema)
 
 
 def _kind(uri: str) -> str | None:

@@ -7,8 +7,8 @@ library moves, this file is the one to change.
 
 from __future__ import annotations
 
-from roomba_dsl.map.load import load_map_bytes
-from roomba_dsl.map.model import Action, Map
+from roomba_dsl.map.load import load_map_bytes, load_map_with_warnings
+from roomba_dsl.map.model import DEFAULT_STRIPES, Action, Map
 from roomba_dsl.map.yamlio import Located, load_yaml
 from roomba_dsl.mission import ast
 from roomba_dsl.mission.ast import KEYWORDS, mission_name
@@ -19,6 +19,7 @@ from roomba_dsl.mission.parse import decode_mission, grammar_keywords, grammar_t
 from roomba_dsl.mission.plan import build_plan_checked
 
 __all__ = [
+    "DEFAULT_STRIPES",
     "KEYWORDS",
     "UNITS",
     "Action",
@@ -35,6 +36,7 @@ __all__ = [
     "grammar_keywords",
     "grammar_text",
     "load_map_bytes",
+    "load_map_with_warnings",
     "load_yaml",
     "mission_map_path",
     "mission_name",
