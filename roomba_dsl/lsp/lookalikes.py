@@ -2,7 +2,8 @@
 
 The localisability check of ``roomba-dsl validate`` (the filter's model run ahead of
 time, with the shipped robot profile), on the editor's text of a map that loaded. It
-costs about 0.07 s of CPU on a 30x30 grid and 0.5 s on the 100x100 one, so the server
+costs about 0.04 s of CPU on a generated 30x30 grid and 0.5 s on the 100x100 one
+(``benchmarks/bench_lookalike_paths.py``), so the server
 runs it after publishing the map's other diagnostics, drops it when a newer text is
 waiting, and skips maps of more than :data:`MAX_PATHS` directed paths (``validate``
 checks those).
