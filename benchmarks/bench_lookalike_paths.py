@@ -32,29 +32,18 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 from roomba_dsl.execute.pilot import PilotConfig
 from roomba_dsl.localize.localisability import LookalikeModel
 from roomba_dsl.localize.lookalike_paths import lookalike_paths
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.lsp.lookalikes import station_warnings
-from roomba_dsl.map.generate import generate_grid
+from roomba_dsl.map.generate import even_grid, generate_grid
 from roomba_dsl.map.load import load_map_bytes
 from roomba_dsl.map.yamlio import dump_yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 PROFILE = load_profile()
-
-
-def even_grid(rows: int, cols: int, spacing_m: float = 2.0) -> dict[str, Any]:
-    """A generated grid with one spacing everywhere and no corner loops."""
-    document = generate_grid(rows, cols, seed=0)
-    document["paths"] = {k: v for k, v in document["paths"].items() if not k.startswith("loop")}
-    for name, crossroad in document["crossroads"].items():
-        row, col = (int(v) for v in name[1:].split("_"))
-        crossroad["x"], crossroad["y"] = col * spacing_m, row * spacing_m
-    return document
 
 
 def _cpu(run: Callable[[], object], runs: int) -> list[float]:

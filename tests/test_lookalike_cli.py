@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from roomba_dsl.cli import main
+from roomba_dsl.map.generate import even_grid
 from roomba_dsl.map.yamlio import dump_yaml
 from tests.conftest import MAPS
-from tests.test_lookalike_paths import _even_grid_document
 
 LOOKALIKE = str(MAPS / "lookalike.yaml")
 
@@ -74,7 +74,7 @@ def test_a_big_class_is_cut_short_in_print_and_whole_in_json(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     grid = tmp_path / "even.yaml"
-    grid.write_text(dump_yaml(_even_grid_document(12, 12)))
+    grid.write_text(dump_yaml(even_grid(12, 12)))
     assert main(["validate", "--lookalikes", str(grid)]) == 0
     out = capsys.readouterr().out
     assert "more paths" in out and "more (--json lists all)" in out

@@ -10,7 +10,6 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -20,7 +19,7 @@ from roomba_dsl.localize.localisability import DEPTH, LookalikeModel
 from roomba_dsl.localize.lookalike_paths import TURNS, lookalike_paths, symmetry_warnings
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.localize.turns import trip_rotations
-from roomba_dsl.map.generate import generate_grid
+from roomba_dsl.map.generate import even_grid, generate_grid
 from roomba_dsl.map.load import load_map, load_map_bytes, map_from_document
 from roomba_dsl.map.model import Action, Map
 from roomba_dsl.sim.world import NoiseWorld, drive_route
@@ -31,19 +30,8 @@ ARRIVE = 0.95
 THRESHOLD = math.log(ARRIVE / (1 - ARRIVE))
 
 
-def _even_grid_document(rows: int, cols: int, spacing_m: float = 2.0) -> dict[str, Any]:
-    """A generated grid with every spacing alike and no corner loops: a map with many
-    symmetric places."""
-    document = generate_grid(rows, cols, seed=0)
-    document["paths"] = {k: v for k, v in document["paths"].items() if not k.startswith("loop")}
-    for name, crossroad in document["crossroads"].items():
-        row, col = (int(v) for v in name[1:].split("_"))
-        crossroad["x"], crossroad["y"] = col * spacing_m, row * spacing_m
-    return document
-
-
 def _even_grid(rows: int, cols: int) -> Map:
-    return map_from_document(_even_grid_document(rows, cols))
+    return map_from_document(even_grid(rows, cols))
 
 
 def _naive(model: LookalikeModel, depth: int) -> tuple[list[int], set[frozenset[str]]]:

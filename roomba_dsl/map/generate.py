@@ -99,6 +99,22 @@ def generate_grid(rows: int, cols: int, seed: int = 0) -> dict[str, Any]:
     }
 
 
+def even_grid(rows: int, cols: int, spacing_m: float = 2.0) -> dict[str, Any]:
+    """:func:`generate_grid`'s grid with one spacing everywhere and no corner loops: a
+    floor of one aisle length, whose places repeat (the lookalike listing's worst case).
+
+    Raises:
+        ValueError: as :func:`generate_grid`.
+    """
+    document = generate_grid(rows, cols)
+    document["paths"] = {k: v for k, v in document["paths"].items() if not k.startswith("loop")}
+    document["description"] = f"{rows}x{cols} grid, every spacing {spacing_m:g} m"
+    for r in range(rows):
+        for c in range(cols):
+            document["crossroads"][crossroad_id(r, c)] = {"x": c * spacing_m, "y": r * spacing_m}
+    return document
+
+
 def estimate_yaml_bytes(rows: int, cols: int) -> int:
     """About how many bytes :func:`generate_grid`'s document takes as YAML, from the
     dimensions alone (no document is built: a grid too big to load is refused first).
