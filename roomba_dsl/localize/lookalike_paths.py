@@ -27,11 +27,19 @@ the other; alike paths that arrive at different crossroads are what the listing 
 
 (infinite where ``q`` lacks one of ``p``'s turns), and every term is at least zero, so
 each pair alike at depth ``k`` is alike at ``k - 1`` and its two paths' ways in are alike
-pairwise. The first round's candidates come from a hash join over the paths' own shapes
-and their ways in, each shape put in a bucket of log length one "alike" wide (measured
-on the map's shapes), so alike shapes are in the same or a next bucket; the rounds after
-look the ways in up among the pairs left. A 100x100 grid's 39,608 paths cost well under
-a second (``benchmarks/bench_lookalike_paths.py``).
+pairwise. Paths of the same shape, mark and turns all the way back (a floor of one aisle
+length has thousands) are one class with loss 0 and are never paired; the recursion runs
+on pairs of those classes. The first round's candidates come from a hash join over each
+class's own shape and its ways in's, each shape put in a bucket of log length one
+"alike" wide (measured on the map's shapes), so alike shapes are in the same or a next
+bucket; the rounds after take the children of the pairs left. A generated 100x100
+grid's 39,608 paths, 0.9 million pairs alike over two segments, cost about 2.8 s of CPU,
+the first round most of it (``benchmarks/bench_lookalike_paths.py``).
+
+**For ever.** Rounds past the depth go on until nothing changes (the classes, their
+pairs, the losses): the classes then are what no history however long tells apart, a
+symmetry of the map. A fixed point not reached within :data:`PERMANENT_ROUNDS` is not
+claimed.
 """
 
 from __future__ import annotations
@@ -55,7 +63,8 @@ Int64Array = npt.NDArray[np.int64]
 TURNS = (Turn.LEFT, Turn.STRAIGHT, Turn.RIGHT, Turn.BACK)
 """The slots of a path's ways in: one per turn (each branch gives one turn)."""
 PERMANENT_ROUNDS = 64
-"""Rounds past the depth to look for a fixed point (a symmetry no history breaks)."""
+"""Rounds past the depth to look for a fixed point (a symmetry no history breaks); an
+even 100x100 grid reaches it in about 50."""
 _UNCHANGED = 1e-9
 """A loss that grew less than this in a round did not grow."""
 
