@@ -233,10 +233,11 @@ class _Checker:
         paths: dict[str, Path] = {}
         for name, raw in self.doc["paths"].items():
             ends: list[BranchEnd] = []
+            joined: list[str] = []  # the known crossroads of its ends
             for side in ("from", "to"):
                 crossroad, _, branch = str(raw[side]).rpartition(".")
-                where = ("paths", name, side)
                 if crossroad not in crossroads:
+                    where: KeyPath = ("paths", name, side)
                     self.error(
                         "M201",
                         f"path {name!r}: unknown crossroad {crossroad!r} in {side}: {raw[side]}",
@@ -245,28 +246,34 @@ class _Checker:
                         or f"crossroads are: {', '.join(sorted(crossroads)[:20])}",
                     )
                     continue
+                # The crossroad's own name object, not the copy `rpartition` made: one
+                # string a crossroad rather than one a branch end (160,000 on 200x200).
+                crossroad = crossroads[crossroad].name
+                joined.append(crossroad)
                 key = (crossroad, branch)
                 if key in used:
                     self.error(
                         "M202",
                         f"path {name!r}: branch {branch} of crossroad {crossroad} is already used "
                         f"by path {used[key]!r}",
-                        where,
+                        ("paths", name, side),
                         "each branch of a crossroad holds one path end; pick a free branch",
                     )
                     continue
                 used[key] = name
-                # The crossroad's own name object, not the copy `rpartition` made: one
-                # string a crossroad rather than one a branch end (160,000 on 200x200).
-                ends.append(BranchEnd(crossroads[crossroad].name, Branch[branch]))
+                ends.append(BranchEnd(crossroad, Branch[branch]))
             if len(ends) == 2:
                 paths[name] = Path(name, ends[0], ends[1])
-            known = [str(raw[side]).rpartition(".")[0] for side in ("from", "to")]
-            if all(crossroad in crossroads for crossroad in known):
-                self.links.append((crossroads[known[0]].name, crossroads[known[1]].name))
+            if len(joined) == 2:
+                self.links.append((joined[0], joined[1]))
         return paths
 
     def _names(self, crossroads: Mapping[str, Crossroad], paths: Mapping[str, Path]) -> None:
+        stations = self.doc.get("stations", {})
+        directed = [f"{name}{direction}" for name in paths for direction in (1, 2)]
+        every = {*crossroads, *self.doc["paths"], *directed, *stations}
+        if len(every) == len(crossroads) + len(self.doc["paths"]) + len(directed) + len(stations):
+            return  # no two alike (the usual case): no table of owners to build
         owners: dict[str, tuple[str, KeyPath]] = {}
         for name in crossroads:
             owners[name] = ("crossroad", ("crossroads", name))
@@ -389,7 +396,7 @@ class _Checker:
             if 2 not in lines:
                 lines[2] = lines[1][::-1]
             shared = raw is None or "points" in raw  # direction 2 is direction 1 reversed
-            for direction, (dep, arr) in ((1, (path.start, path.end)), (2, (path.end, path.start))):
+            for direction, dep, arr in ((1, path.start, path.end), (2, path.end, path.start)):
                 dname = f"{name}{direction}"
                 line = _dedupe(lines[direction])
                 if len(line) < 2:
@@ -479,15 +486,24 @@ class _Checker:
         where: KeyPath,
         recorded: bool,
     ) -> None:
-        length = _length_m(line)
+        end_tolerance_m = END_TOLERANCE_M + (
+            RECORDED_END_TOLERANCE * _length_m(line) if recorded else 0
+        )
+        start = _heading(line, from_end=False)
+        end = _heading(line, from_end=True)
+        # The same tests as the reports below, without building them: this runs for
+        # every directed path of a large map, and nearly always passes.
+        if (
+            math.dist(line[0], dep.position) <= END_TOLERANCE_M
+            and math.dist(line[-1], arr.position) <= end_tolerance_m
+            and math.degrees(_angle_off(start, dep_branch.heading_rad)) <= HEADING_TOLERANCE_DEG
+            and math.degrees(_angle_off(end, arr_branch.heading_rad + math.pi))
+            <= HEADING_TOLERANCE_DEG
+        ):
+            return
         for label, point, crossroad, tol in (
             ("starts", line[0], dep, END_TOLERANCE_M),
-            (
-                "ends",
-                line[-1],
-                arr,
-                END_TOLERANCE_M + (RECORDED_END_TOLERANCE * length if recorded else 0),
-            ),
+            ("ends", line[-1], arr, end_tolerance_m),
         ):
             off = math.dist(point, crossroad.position)
             if off > tol:
@@ -498,14 +514,11 @@ class _Checker:
                     where,
                     "a directed path's geometry runs from its departure to its arrival crossroad",
                 )
-        start = _heading(line, from_end=False)
-        end = _heading(line, from_end=True)
         for label, got, want, branch, at in (
             ("leaves", start, dep_branch.heading_rad, dep_branch, dep.name),
             ("arrives", end, arr_branch.heading_rad + math.pi, arr_branch, arr.name),
         ):
-            diff = abs((got - want + math.pi) % (2 * math.pi) - math.pi)
-            if math.degrees(diff) > HEADING_TOLERANCE_DEG:
+            if math.degrees(_angle_off(got, want)) > HEADING_TOLERANCE_DEG:
                 self.error(
                     "M207",
                     f"{dname} {label} {at} heading {math.degrees(got) % 360:.0f} deg, "
@@ -717,6 +730,11 @@ def _direction(path: str, directed: str) -> int | None:
     return None
 
 
+def _angle_off(got: float, want: float) -> float:
+    """How far heading ``got`` turns from ``want``, in radians (0 to pi)."""
+    return abs((got - want + math.pi) % (2 * math.pi) - math.pi)
+
+
 def _length_m(line: tuple[Point, ...]) -> float:
     return sum(math.dist(a, b) for a, b in itertools.pairwise(line))
 
@@ -728,6 +746,8 @@ def _same_position(crossroads: Mapping[str, Crossroad], path: Path) -> bool:
 
 def _dedupe(line: tuple[Point, ...]) -> tuple[Point, ...]:
     """``line`` without repeated points (itself when it has none: no copy to keep)."""
+    if len(line) == 2 and math.dist(line[0], line[1]) > 1e-9:
+        return line  # most lines: two points apart
     out: list[Point] = []
     for point in line:
         if not out or math.dist(out[-1], point) > 1e-9:
@@ -737,6 +757,10 @@ def _dedupe(line: tuple[Point, ...]) -> tuple[Point, ...]:
 
 def _heading(line: tuple[Point, ...], *, from_end: bool, probe_m: float = HEADING_PROBE_M) -> float:
     """Heading (radians) over the first (or last) ``probe_m`` of a polyline."""
+    if len(line) == 2:  # most lines: the probe runs to the far end, whatever its length
+        (ax, ay), (bx, by) = line[::-1] if from_end else line
+        heading = math.atan2(by - ay, bx - ax)
+        return heading + math.pi if from_end else heading
     points = line[::-1] if from_end else line
     anchor = points[0]
     target = points[1]

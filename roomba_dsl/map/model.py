@@ -303,7 +303,10 @@ class DirectedPath:
 
     @property
     def length_m(self) -> float:
-        return sum(math.dist(a, b) for a, b in zip(self.geometry, self.geometry[1:], strict=False))
+        line = self.geometry
+        if len(line) == 2:  # most paths: the same sum, without its generator
+            return math.dist(line[0], line[1])
+        return sum(math.dist(a, b) for a, b in itertools.pairwise(line))
 
 
 def _name_of(dp: DirectedPath) -> str:
@@ -513,6 +516,10 @@ class Map:
         """Directed paths that leave ``crossroad``, in branch order E, N, W, S."""
         return self._departing[crossroad]
 
+    def departing_all(self) -> Mapping[str, tuple[DirectedPath, ...]]:
+        """:meth:`departing` of every crossroad, by crossroad (for a pass over them all)."""
+        return self._departing
+
     def arriving(self, crossroad: str) -> tuple[DirectedPath, ...]:
         """Directed paths that end at ``crossroad``, by name."""
         return self._arriving[crossroad]
@@ -570,14 +577,15 @@ class Map:
 
     def exit_shape(self, arrive_on: str) -> ExitShape:
         """What the exits of an arrival on ``arrive_on`` depend on, hashable."""
-        arrived = self.directed_paths[arrive_on]
-        crossroad = arrived.destination
+        arrives = self.directed_paths[arrive_on].arrives
+        crossroad = arrives.crossroad
         owner = crossroad if crossroad in self.reliability_overrides else None
         key = self._reliability_keys.get(owner)
         if key is None:
             key = self._reliability_keys[owner] = reliability_key(self.reliability_at(crossroad))
-        turns = self.crossroad_shape(crossroad).turns_from(arrived.arrives.branch)
-        return ExitShape(key, turns)
+        # Asked for every directed path of a large map: the memo read here, not called.
+        shape = self._shape_memo.get(crossroad) or self.crossroad_shape(crossroad)
+        return ExitShape(key, shape.turns_from(arrives.branch))
 
     def exits(self, arrive_on: str, action: Action) -> tuple[Exit, ...]:
         """Where ``action`` really takes a robot arriving on ``arrive_on``.

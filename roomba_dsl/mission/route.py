@@ -154,9 +154,13 @@ class PlanningGraph:
 
     def __init__(self, the_map: Map) -> None:
         self.map_name = the_map.name
-        self._dest = {name: dp.destination for name, dp in the_map.directed_paths.items()}
-        self._origin = {name: dp.origin for name, dp in the_map.directed_paths.items()}
-        self._length = {name: dp.length_m for name, dp in the_map.directed_paths.items()}
+        self._dest: dict[str, str] = {}
+        self._origin: dict[str, str] = {}
+        self._length: dict[str, float] = {}
+        for name, dp in the_map.directed_paths.items():  # one pass over 40,000 of them
+            self._dest[name] = dp.arrives.crossroad
+            self._origin[name] = dp.departs.crossroad
+            self._length[name] = dp.length_m
         self._arriving = {c: tuple(d.name for d in the_map.arriving(c)) for c in the_map.crossroads}
         self._positions = {name: c.position for name, c in the_map.crossroads.items()}
         self._names = tuple(sorted(self._dest))
@@ -173,16 +177,14 @@ class PlanningGraph:
     def _build(self, the_map: Map) -> list[tuple[_Leaving, _Turns]]:
         # Map.exits is the same at arrivals of one exit shape; ask it once per shape.
         shapes: dict[ExitShape, _Turns] = {}
-        leaving: dict[str, _Leaving] = {}
+        number, length = self._number, self._length
+        leaving: dict[str, _Leaving] = {
+            crossroad: tuple([(number[dp.name], length[dp.name]) for dp in departing])
+            for crossroad, departing in the_map.departing_all().items()
+        }
         out: list[tuple[_Leaving, _Turns]] = []
         for name in self._names:
-            crossroad = self._dest[name]
-            paths = leaving.get(crossroad)
-            if paths is None:
-                paths = leaving[crossroad] = tuple(
-                    (self._number[dp.name], self._length[dp.name])
-                    for dp in the_map.departing(crossroad)
-                )
+            paths = leaving[self._dest[name]]
             key = the_map.exit_shape(name)
             turns = shapes.get(key)
             if turns is None:
@@ -212,11 +214,13 @@ class PlanningGraph:
                     )
                 found.append(
                     tuple(
-                        (to, base + per_m * length_m)
-                        for (to, length_m), (base, per_m, possible) in zip(
-                            paths, shape, strict=True
-                        )
-                        if possible
+                        [
+                            (to, base + per_m * length_m)
+                            for (to, length_m), (base, per_m, possible) in zip(
+                                paths, shape, strict=True
+                            )
+                            if possible
+                        ]
                     )
                 )
         return found

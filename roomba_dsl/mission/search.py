@@ -3,7 +3,7 @@ landmark (ALT) lower bounds.
 
 Stage: under :mod:`roomba_dsl.mission.route`, which numbers a map's directed paths and
 asks here for routes. Input: adjacency lists ``adjacency[u] = ((v, weight), ...)``
-with weights >= 0; output: node sequences and their cost. Pure, no map knowledge.
+with finite weights >= 0; output: node sequences and their cost. Pure, no map knowledge.
 
 Why not networkx (which the planner used before): on the 39,608 directed paths of a
 100x100 grid, building its graph took 1.4 s and each A* search about 30 ms of
@@ -26,7 +26,7 @@ import heapq
 import itertools
 import math
 from collections.abc import Collection, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # numpy is imported by the landmarks: small maps and `fmt` start without it
     import numpy as np
@@ -69,45 +69,45 @@ def astar(
     else:
         goal, feeds = sink, frozenset(target)
     push, pop = heapq.heappush, heapq.heappop
+    inf = math.inf
     order = itertools.count(1)
     entry_of: Sequence[int] = range(sink) if bounded_by is None else bounded_by
     queue: list[tuple[float, float, int, int]] = [(0.0, 0.0, 0, source)]
     scale = 1.0 / TIE_BUCKET
-    # Per node: the best cost pushed, its estimate, the node it came from and the
-    # push that carries them; an entry of an earlier push is stale.
-    best: dict[int, float] = {source: 0.0}
-    estimate: dict[int, float] = {source: 0.0}
-    came_from: dict[int, int | None] = {source: None}
-    latest: dict[int, int] = {source: 0}
-    explored: set[int] = set()
+    # Per node reached, one list (one look-up per edge; a dictionary each was a third of
+    # a search): the best cost pushed (-inf: blocked), its estimate, the node it came
+    # from (-1: none), the push that carries them (an entry of an earlier push is
+    # stale) and whether it is explored.
+    state: dict[int, list[Any]] = {node: [-inf, 0.0, -1, -1, 0] for node in blocked}
+    state[source] = [0.0, 0.0, -1, 0, 0]
+    get = state.get
     while queue:
         _, _, pushed, node = pop(queue)
-        if node in explored or latest[node] != pushed:
+        here = state[node]
+        if here[4] or here[3] != pushed:
             continue
-        cost = best[node]
+        cost = here[0]
         if node == goal:
-            return cost, _walk_back(node, came_from, sink)
-        explored.add(node)
+            return cost, _walk_back(node, state, sink)
+        here[4] = 1
         edges = adjacency[node]
         if node in feeds:
             edges = (*edges, (sink, 0.0))
         for nxt, weight in edges:
-            if nxt in blocked:
-                continue
             ncost = cost + weight
-            known = best.get(nxt)
-            if known is not None:
-                if known <= ncost:
-                    continue
-                h = estimate[nxt]
+            there = get(nxt)
+            if there is not None:
+                if there[0] <= ncost:
+                    continue  # as good a way is known (or the node is blocked)
+                h = there[1]
+                entry = next(order)
+                there[0], there[2], there[3] = ncost, node, entry
             else:
                 h = 0.0 if heuristic is None or nxt == sink else heuristic[entry_of[nxt]]
-                if h == math.inf:
+                if h == inf:
                     continue  # the bound says the target cannot be reached from there
-                estimate[nxt] = h
-            best[nxt] = ncost
-            came_from[nxt] = node
-            latest[nxt] = entry = next(order)
+                entry = next(order)
+                state[nxt] = [ncost, h, node, entry, 0]
             if heuristic is None:
                 push(queue, (ncost, 0.0, entry, nxt))
             else:
@@ -115,12 +115,12 @@ def astar(
     return None
 
 
-def _walk_back(node: int, came_from: dict[int, int | None], sink: int) -> tuple[int, ...]:
+def _walk_back(node: int, state: dict[int, list[Any]], sink: int) -> tuple[int, ...]:
     path = [] if node == sink else [node]
-    parent = came_from[node]
-    while parent is not None:
+    parent = state[node][2]
+    while parent >= 0:
         path.append(parent)
-        parent = came_from[parent]
+        parent = state[parent][2]
     path.reverse()
     return tuple(path)
 
