@@ -11,11 +11,11 @@ given.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import TYPE_CHECKING, Any
 
 from roomba_dsl.cli.args import OUTPUT_FILE
+from roomba_dsl.cli.json_text import dumps_indented
 from roomba_dsl.cli.render import diagnostics_json, print_diagnostics
 from roomba_dsl.errors import Diagnostic, DiagnosticsError
 from roomba_dsl.mission.model import (
@@ -136,7 +136,7 @@ def _compile(args: argparse.Namespace) -> int:
         doc["mission"] = args.mission
         doc["map_file"] = compiled.map_file
         doc["warnings"] = [w.to_json() for w in warnings]
-        print(json.dumps(doc, indent=2))
+        print(dumps_indented(doc))
         return 0
     print_diagnostics(warnings)
     if args.actions:

@@ -387,7 +387,11 @@ class _Planner:
                 f"the robot is already at {goal.crossroad}; this `go` does nothing",
                 task.span,
             )
-        self.steps.extend(dataclasses.replace(s, task=index) for s in route)
+        # Made directly: dataclasses.replace, per step of 100 long legs, was a tenth of
+        # a compile on a large map.
+        self.steps.extend(
+            Step(s.crossroad, s.arrive_on, s.action, s.depart_on, s.p, index, s.goal) for s in route
+        )
         return _Arriving(route[-1].depart_on) if route else state
 
     def _reachable_from(self, crossroad: str, task: GoTask) -> None:

@@ -229,7 +229,10 @@ class PlanningGraph:
         """The action and p of the step from ``a`` onto ``b``."""
         paths, turns = self._out[self._number[a]]
         to = self._number[b]
-        return next(turn for (n, _), turn in zip(paths, turns, strict=True) if n == to)
+        for (n, _), turn in zip(paths, turns, strict=True):
+            if n == to:
+                return turn
+        raise ValueError(f"no step from {a} onto {b}")  # a route is made of edges
 
     def _landmarks(self, cost: Cost) -> _Landmarks | None:
         if cost not in self._heuristics:
