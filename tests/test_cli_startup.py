@@ -14,6 +14,7 @@ import pytest
 from roomba_dsl.cli import main
 from roomba_dsl.cli.localize_cmd import SIMPLIFY_TOLERANCE_M
 from roomba_dsl.localize import mapbuild
+from roomba_dsl.map.fastpath import accelerated_schema
 from tests.conftest import DATA, MAPS, ROOT
 
 HEAVY = ("numpy", "networkx", "lark", "jsonschema", "matplotlib", "serial")
@@ -37,11 +38,14 @@ def _imported_by(*argv: str) -> set[str]:
 
 
 def test_validate_imports_no_lark_or_networkx_and_numpy_only_for_a_valid_map() -> None:
-    # numpy for the localisability check of a map that loaded; never the mission parser.
-    assert _imported_by("validate", str(MAPS / "warehouse.yaml")) <= {"jsonschema", "numpy"}
-    # jsonschema (through jsonschema-rs's absence, or a broken map's messages) only then:
+    # numpy for the localisability check of a map that loaded; never the mission parser;
+    # jsonschema only where jsonschema-rs is not installed, or for a schema's messages.
+    schema_checker = set() if accelerated_schema() else {"jsonschema"}
+    assert _imported_by("validate", str(MAPS / "warehouse.yaml")) <= {"numpy", *schema_checker}
     broken = DATA / "maps" / "invalid" / "M201-unknown-crossroad.yaml"
-    assert _imported_by("validate", str(broken)) == {"jsonschema"}
+    assert _imported_by("validate", str(broken)) == schema_checker
+    off_schema = DATA / "maps" / "invalid" / "M103-M104-types.yaml"
+    assert _imported_by("validate", str(off_schema)) == {"jsonschema"}
 
 
 @pytest.mark.parametrize(
@@ -58,7 +62,10 @@ def test_commands_without_maps_import_no_numpy(argv: tuple[str, ...]) -> None:
 
 def test_compile_imports_neither_networkx_nor_jsonschema() -> None:
     mission = ROOT / "examples" / "missions" / "deliver.mission"
-    assert not _imported_by("compile", str(mission)) & {"networkx", "matplotlib", "serial"}
+    unwanted = {"networkx", "matplotlib", "serial"} | (
+        {"jsonschema"} if accelerated_schema() else set()
+    )
+    assert not _imported_by("compile", str(mission)) & unwanted
 
 
 def test_main_restores_the_collectors_thresholds(capsys: pytest.CaptureFixture[str]) -> None:

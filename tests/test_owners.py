@@ -10,7 +10,7 @@ from tests.conftest import ROOT
 
 PACKAGE = ROOT / "roomba_dsl"
 OWNERS = {
-    "jsonschema_rs": "map/fastpath.py",
+    "jsonschema_rs": "map/schema_rs.py",
     "lark": "mission/parse.py",
     "serial": "robot/link.py",
     "yaml": "map/yamlio.py",

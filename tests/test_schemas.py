@@ -13,7 +13,7 @@ import pytest
 
 from roomba_dsl.cli import main
 from roomba_dsl.localize.profile import PROFILE_SCHEMA
-from roomba_dsl.map.schema import MAP_SCHEMA, Schema
+from roomba_dsl.map.schema import MAP_SCHEMA, Schema, check_schema
 from roomba_dsl.map.yamlio import load_yaml
 from roomba_dsl.robot.oi import is_packet_id
 from roomba_dsl.sim import scenario as scenario_module
@@ -104,3 +104,26 @@ def test_editors_accept_what_the_tool_accepts(schema: Schema, text: str) -> None
 def test_the_scenario_seed_range_is_the_one_the_device_serves() -> None:
     seed = _document(SCENARIO_SCHEMA)["properties"]["seed"]
     assert (seed["minimum"], seed["maximum"]) == (0, scenario_module.MAX_SEED)
+
+
+_KIND_FILES = {
+    "map": [*ROOT.glob("maps/*.yaml"), *ROOT.glob("tests/data/maps/**/*.yaml")],
+    "scenario": sorted(ROOT.glob("tests/data/scenarios/**/*.yaml")),
+    "profile": [
+        ROOT / "roomba_dsl" / "data" / "roomba521.yaml",
+        *ROOT.glob("tests/data/profiles/**/*.yaml"),
+    ],
+}
+_CASES = [(schema, path) for schema in SCHEMAS for path in sorted(_KIND_FILES[schema.name])]
+
+
+@pytest.mark.parametrize(("schema", "path"), _CASES, ids=[f"{s.name}-{p.name}" for s, p in _CASES])
+def test_jsonschema_rs_shortcut_gives_jsonschemas_diagnostics(schema: Schema, path: Any) -> None:
+    # check_schema skips jsonschema (and its import) where jsonschema-rs accepts the
+    # document: it must never accept one that jsonschema finds a problem in.
+    located, _ = load_yaml(str(path), path.read_bytes())
+    if located is None:
+        pytest.skip("not YAML: no schema check")
+    assert check_schema(located, schema, accelerated=True) == check_schema(
+        located, schema, accelerated=False
+    )

@@ -8,9 +8,9 @@ with the exact located pass (PyYAML nodes, jsonschema's every error, spans), so 
 broken file gets the same diagnostics as ever, all at once.
 
 The schema check is jsonschema-rs where it is installed (it is a dependency on the
-platforms it has wheels for), else jsonschema itself on the values. This is the only
-module that imports jsonschema_rs. jsonschema-rs only answers "valid or not": every
-message still comes from jsonschema.
+platforms it has wheels for; :mod:`roomba_dsl.map.schema_rs`), else jsonschema itself
+on the values. jsonschema-rs only answers "valid or not": every message still comes
+from jsonschema.
 
 Measured on the generated 100x100 grid (process CPU): jsonschema takes about 1 s,
 fastjsonschema (pure Python, draft 7 only) 0.22 s, jsonschema-rs 0.02 s.
@@ -18,17 +18,13 @@ fastjsonschema (pure Python, draft 7 only) 0.22 s, jsonschema-rs 0.02 s.
 
 from __future__ import annotations
 
-import json
-from functools import lru_cache
+from functools import cache
 from importlib import resources
-from typing import Any, Protocol
+from typing import Any
 
+from roomba_dsl.map import schema_rs
 from roomba_dsl.map.plainyaml import read_plain
 from roomba_dsl.map.yamlio import MAX_BYTES, Located
-
-
-class _Validator(Protocol):
-    def is_valid(self, instance: Any) -> bool: ...
 
 
 def fast_document(data: bytes, *, accelerated: bool = True) -> dict[str, Any] | None:
@@ -52,30 +48,21 @@ def fast_document(data: bytes, *, accelerated: bool = True) -> dict[str, Any] | 
 
 def schema_valid(document: dict[str, Any], *, accelerated: bool = True) -> bool:
     """Whether ``document`` passes the map schema (and has only finite numbers)."""
-    validator = _accelerator() if accelerated else None
-    if validator is None:
-        from roomba_dsl.map.schema import check_schema  # imports jsonschema: only here
+    if accelerated and schema_rs.installed():
+        return schema_rs.accepts(document, _map_schema_text())
+    from roomba_dsl.map.schema import check_schema  # jsonschema, on this platform
 
-        return not check_schema(Located("<fast path>", document, {}, {}))
-    try:
-        return validator.is_valid(document)
-    except (ValueError, OverflowError, TypeError):
-        return False  # what it cannot represent (NaN, huge whole numbers): the exact pass
+    located = Located("<fast path>", document, {}, {})
+    return not check_schema(located, accelerated=False)
 
 
-@lru_cache(maxsize=1)
-def _accelerator() -> _Validator | None:
-    try:
-        import jsonschema_rs
-    except ImportError:
-        return None
+@cache
+def _map_schema_text() -> str:
     # The packaged schema file, read here rather than through map.schema so that a
     # valid map is loaded without importing jsonschema at all.
-    text = resources.files("roomba_dsl.map").joinpath("map.schema.json").read_text("utf-8")
-    validator: _Validator = jsonschema_rs.validator_for(json.loads(text))
-    return validator
+    return resources.files("roomba_dsl.map").joinpath("map.schema.json").read_text("utf-8")
 
 
 def accelerated_schema() -> bool:
     """Whether jsonschema-rs is installed and used for the fast path."""
-    return _accelerator() is not None
+    return schema_rs.installed()

@@ -13,6 +13,11 @@ ignore them):
 - ``x-key-name``: what an object's keys are, for "missing" and "unknown" messages
   ("action column": ``reliability: missing action columns back, left``);
 - ``x-out-of-range``: the message when a bound fails, ``{value}`` for the value.
+
+jsonschema is imported only for a document jsonschema-rs (where it is installed:
+:mod:`roomba_dsl.map.schema_rs`) does not accept, which is where the
+messages are needed: importing it and building its validator cost about 0.07 s of
+every `compile` and `validate`, for the robot profile they read.
 """
 
 from __future__ import annotations
@@ -22,12 +27,14 @@ import math
 from dataclasses import dataclass
 from functools import cache
 from importlib import resources
-from typing import Any
-
-import jsonschema
+from typing import TYPE_CHECKING, Any
 
 from roomba_dsl.errors import Diagnostic, Span, did_you_mean
+from roomba_dsl.map import schema_rs
 from roomba_dsl.map.yamlio import KeyPath, Located, number_text
+
+if TYPE_CHECKING:
+    import jsonschema
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +89,8 @@ def _finite_number(checker: Any, instance: Any) -> bool:
 
 @cache
 def _validator(schema: Schema) -> jsonschema.protocols.Validator:
+    import jsonschema  # only for a document with problems (see the module)
+
     document = json.loads(schema.text())
     base = jsonschema.validators.validator_for(document)
     base.check_schema(document)
@@ -107,12 +116,20 @@ def _inline_refs(node: Any, defs: dict[str, Any]) -> Any:
     return node
 
 
-def check_schema(located: Located, schema: Schema = MAP_SCHEMA) -> list[Diagnostic]:
+def check_schema(
+    located: Located, schema: Schema = MAP_SCHEMA, *, accelerated: bool = True
+) -> list[Diagnostic]:
     """Every schema violation of the document, as diagnostics in the order of the file.
 
     A value with a problem of its own type (a NaN where a number belongs) gets that
     one diagnostic, not also the bounds it then fails.
+
+    Args:
+        accelerated: a document jsonschema-rs accepts has none (False: jsonschema
+            checks every document, as where jsonschema-rs is not installed).
     """
+    if accelerated and schema_rs.accepts(located.value, schema.text()):
+        return []
     return [diagnostic for _, diagnostic in schema_problems(located, schema)]
 
 
