@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import math
+import weakref
 from pathlib import Path
 
 import pytest
@@ -298,3 +300,25 @@ def test_compile_skips_a_costly_outlook_and_says_how_to_force_it(
     assert "--outlook" in doc["closed_loop_skipped"] and "29 goals" in doc["closed_loop_skipped"]
     code, out, _ = run(capsys, mission, "--map", str(grid))
     assert "closed loop: outlook skipped: about" in out
+
+
+@pytest.mark.parametrize("mission", [TOUR, "missing.mission"], ids=["compiles", "fails"])
+def test_compile_leaves_the_cyclic_collector_on_and_collecting(
+    capsys: pytest.CaptureFixture[str], mission: str
+) -> None:
+    # compile pauses the collector while it builds (cli.mission_cmd); a caller's is
+    # on again after, with nothing left frozen, compiled or not.
+    assert gc.isenabled()
+    run(capsys, mission, "--json")
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    cycle: list[object] = []
+    cycle.append(cycle)
+    probe = weakref.ref(_Node(cycle))
+    gc.collect()
+    assert probe() is None
+
+
+class _Node:
+    def __init__(self, cycle: list[object]) -> None:
+        self.me = self
+        self.cycle = cycle
