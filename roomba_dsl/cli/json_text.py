@@ -65,7 +65,8 @@ def _write_dict(value: dict[Any, Any], out: list[str], newline: str, step: str) 
     inner = newline + step
     separator = "{" + inner
     for key, item in value.items():
-        out.append(separator + _key(key) + ": ")
+        name = encode_basestring_ascii(key) if type(key) is str else _key(key)
+        out.append(separator + name + ": ")
         # The common leaves without a call: most values of a plan are names and numbers.
         kind = type(item)
         if kind is str:

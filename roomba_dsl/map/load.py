@@ -261,7 +261,7 @@ class _Checker:
                     )
                     continue
                 used[key] = name
-                ends.append(BranchEnd(crossroad, Branch[branch]))
+                ends.append(BranchEnd(crossroad, _BRANCH_BY_NAME[branch]))
             if len(ends) == 2:
                 paths[name] = Path(name, ends[0], ends[1])
             if len(joined) == 2:
@@ -712,6 +712,9 @@ class _Checker:
                         f"{shown}; fix the cell or the branches",
                     )
 
+
+_BRANCH_BY_NAME = {branch.name: branch for branch in Branch}
+"""``Branch[name]`` as a dictionary: Enum's look-up is a Python call, once per path end."""
 
 _DIRECTED = "directed path"
 """The kind of a directed path's name in :meth:`_Checker._names`; its message names the

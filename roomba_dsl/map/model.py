@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import operator
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
@@ -309,8 +310,8 @@ class DirectedPath:
         return sum(math.dist(a, b) for a, b in itertools.pairwise(line))
 
 
-def _name_of(dp: DirectedPath) -> str:
-    return dp.name
+_NAME_OF = operator.attrgetter("name")
+"""A directed path's name, as a sort key without a Python call (10,000 sorts a map)."""
 
 
 # Reliability: p(turn | action), one column (a mapping turn -> p) per action.
@@ -473,15 +474,16 @@ class Map:
         slots: dict[str, list[DirectedPath | None]] = {c: [None] * 4 for c in crossroads}
         arriving: dict[str, list[DirectedPath]] = {c: [] for c in crossroads}
         for dp in directed.values():
-            here = slots[dp.departs.crossroad]
-            if here[dp.departs.branch._value_] is not None:
-                raise ValueError(f"branch {dp.departs} is used twice")
-            here[dp.departs.branch._value_] = dp
+            departs = dp.departs
+            here, slot = slots[departs.crossroad], departs.branch._value_
+            if here[slot] is not None:
+                raise ValueError(f"branch {departs} is used twice")
+            here[slot] = dp
             arriving[dp.arrives.crossroad].append(dp)
         by_branch = {c: tuple(here) for c, here in slots.items()}
         departing = {c: tuple(dp for dp in here if dp is not None) for c, here in by_branch.items()}
         for arrivals in arriving.values():
-            arrivals.sort(key=_name_of)
+            arrivals.sort(key=_NAME_OF)
         return cls(
             name=name,
             crossroads=MappingProxyType(dict(crossroads)),

@@ -172,7 +172,7 @@ class Landmarks:
             ahead = distances(adjacency, mark)
             ahead_rows.append(ahead)
             back_rows.append(distances(backward, mark))
-            nearest = [min(a, b) for a, b in zip(nearest, ahead, strict=True)]
+            nearest = list(map(min, nearest, ahead))  # both of the graph's length
             mark = _farthest(nearest)
             if nearest[mark] == 0.0:
                 break  # every reachable node is a landmark already
