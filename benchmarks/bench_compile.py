@@ -17,6 +17,24 @@ range:
 
     .venv/bin/python benchmarks/bench_compile.py [--goals 100] [--runs 5] [--grid 100]
         [--outlook]
+
+Measured with ``--grid 100 --runs 5`` (session 3 of issue 14, load average 7 to 10 on
+the 2 shared cores, so CPU is the figure to read; "before" is main at 9f54009 with the
+same command):
+
+- end to end, CPU: 10.07 s (9.10-10.66) before, 9.68 s (9.33-10.04) after. Most of it
+  is compile's W501 check of the 100 goal crossroads (roomba_dsl/localize, 6 s on a
+  quiet machine, about 8 s at this load); without it (stubbed out for the measurement
+  only, 5 interleaved runs each): 1.98 s (1.84-2.03) before, 1.65 s (1.53-1.70) after.
+- in process (CPU), before: map 0.654 s, planning graph 0.199 s, weights 0.058 s,
+  landmarks 0.279 s, first compile 0.489 s, compile again 0.024 s; after: 0.506,
+  0.206, 0.050, 0.263, 0.431 and 0.015 s (at this load, steps under 0.05 s are noise).
+
+What the "after" is made of: the check imports no jsonschema for the robot profile
+(map/schema.py asks jsonschema-rs first), the collector does not scan the map and
+plan (cli/mission_cmd.py), the plan's JSON is written without the generator encoder
+(cli/json_text.py), the map checks and the planning graph make fewer Python calls per
+path, and A* keeps one record per node.
 """
 
 from __future__ import annotations
