@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import operator
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
@@ -303,11 +304,14 @@ class DirectedPath:
 
     @property
     def length_m(self) -> float:
-        return sum(math.dist(a, b) for a, b in zip(self.geometry, self.geometry[1:], strict=False))
+        line = self.geometry
+        if len(line) == 2:  # most paths: the same sum, without its generator
+            return math.dist(line[0], line[1])
+        return sum(math.dist(a, b) for a, b in itertools.pairwise(line))
 
 
-def _name_of(dp: DirectedPath) -> str:
-    return dp.name
+_NAME_OF = operator.attrgetter("name")
+"""A directed path's name, as a sort key without a Python call (10,000 sorts a map)."""
 
 
 # Reliability: p(turn | action), one column (a mapping turn -> p) per action.
@@ -470,15 +474,16 @@ class Map:
         slots: dict[str, list[DirectedPath | None]] = {c: [None] * 4 for c in crossroads}
         arriving: dict[str, list[DirectedPath]] = {c: [] for c in crossroads}
         for dp in directed.values():
-            here = slots[dp.departs.crossroad]
-            if here[dp.departs.branch._value_] is not None:
-                raise ValueError(f"branch {dp.departs} is used twice")
-            here[dp.departs.branch._value_] = dp
+            departs = dp.departs
+            here, slot = slots[departs.crossroad], departs.branch._value_
+            if here[slot] is not None:
+                raise ValueError(f"branch {departs} is used twice")
+            here[slot] = dp
             arriving[dp.arrives.crossroad].append(dp)
         by_branch = {c: tuple(here) for c, here in slots.items()}
         departing = {c: tuple(dp for dp in here if dp is not None) for c, here in by_branch.items()}
         for arrivals in arriving.values():
-            arrivals.sort(key=_name_of)
+            arrivals.sort(key=_NAME_OF)
         return cls(
             name=name,
             crossroads=MappingProxyType(dict(crossroads)),
@@ -512,6 +517,10 @@ class Map:
     def departing(self, crossroad: str) -> tuple[DirectedPath, ...]:
         """Directed paths that leave ``crossroad``, in branch order E, N, W, S."""
         return self._departing[crossroad]
+
+    def departing_all(self) -> Mapping[str, tuple[DirectedPath, ...]]:
+        """:meth:`departing` of every crossroad, by crossroad (for a pass over them all)."""
+        return self._departing
 
     def arriving(self, crossroad: str) -> tuple[DirectedPath, ...]:
         """Directed paths that end at ``crossroad``, by name."""
@@ -570,14 +579,15 @@ class Map:
 
     def exit_shape(self, arrive_on: str) -> ExitShape:
         """What the exits of an arrival on ``arrive_on`` depend on, hashable."""
-        arrived = self.directed_paths[arrive_on]
-        crossroad = arrived.destination
+        arrives = self.directed_paths[arrive_on].arrives
+        crossroad = arrives.crossroad
         owner = crossroad if crossroad in self.reliability_overrides else None
         key = self._reliability_keys.get(owner)
         if key is None:
             key = self._reliability_keys[owner] = reliability_key(self.reliability_at(crossroad))
-        turns = self.crossroad_shape(crossroad).turns_from(arrived.arrives.branch)
-        return ExitShape(key, turns)
+        # Asked for every directed path of a large map: the memo read here, not called.
+        shape = self._shape_memo.get(crossroad) or self.crossroad_shape(crossroad)
+        return ExitShape(key, shape.turns_from(arrives.branch))
 
     def exits(self, arrive_on: str, action: Action) -> tuple[Exit, ...]:
         """Where ``action`` really takes a robot arriving on ``arrive_on``.
