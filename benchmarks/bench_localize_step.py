@@ -29,23 +29,30 @@ peak RSS printed is that grid's (map, filter and steps). Prints the median and t
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import random
 import resource
 import subprocess
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import replace
+from collections.abc import Callable, Sequence
+from dataclasses import fields, replace
+from typing import Any
 
 import numpy as np
 
-from roomba_dsl.localize.bayes import Localizer, SparseEstimate
+from roomba_dsl.execute.dryrun import DryRun
+from roomba_dsl.execute.pool import run_lockstep
+from roomba_dsl.localize.bayes import Localizer, SparseEstimate, SparseEstimates
 from roomba_dsl.localize.profile import load_profile
-from roomba_dsl.localize.shape import ReferenceBank, canonical_shape, resample
+from roomba_dsl.localize.shape import ReferenceBank, Resampled, canonical_shape, resample
+from roomba_dsl.localize.sparse import SparseBeliefs
 from roomba_dsl.map.generate import generate_grid
 from roomba_dsl.map.load import load_map, map_from_document
-from roomba_dsl.map.model import Map, Turn
+from roomba_dsl.map.model import Action, Map, Turn
+from roomba_dsl.mission.compile import compile_mission
 from roomba_dsl.sim.synthetic import actions_for_route, drive_route
 
 LOCALIZED_P = 0.9
@@ -143,8 +150,83 @@ def unshared(loc: Localizer, map_: Map) -> Localizer:
     return replace(loc, bank=ReferenceBank.from_shapes(names, canon, loc.bank.lengths_m))
 
 
-def one(size: int, repeats: int, no_sharing: bool = False) -> dict[str, object]:
-    """Time one map in this process: ``size`` 0 is maps/paper.yaml, else an NxN grid."""
+LOCKSTEP_SKIP = 10
+"""Lock-step calls run before the recorded ones (the trials' first crossroads)."""
+LOCKSTEP_CALLS = 20
+"""Lock-step calls recorded and timed (each is one crossroad of every trial in flight)."""
+
+
+class _Enough(Exception):
+    """Raised by the recording filter once it has the calls it needs."""
+
+
+Call = tuple[SparseBeliefs, Sequence[Action | None], Resampled, dict[str, Any]]
+
+
+def lockstep_calls(loc: Localizer, map_: Map, trials: int) -> list[Call]:
+    """What the lock-step Monte Carlo hands :meth:`Localizer.step_batch` at
+    :data:`LOCKSTEP_CALLS` crossroads, ``trials`` trials in flight: a 10-goal `go`
+    mission from a known start (the dry-run figure's, bench_scaling.py), recorded from a
+    run of it after its first :data:`LOCKSTEP_SKIP` crossroads."""
+    rng = random.Random(0)
+    crossroads = sorted(map_.crossroads)
+    start = map_.arriving(crossroads[0])[0].name
+    text = f"start on {start}\n" + "".join(f"go to {rng.choice(crossroads)}\n" for _ in range(10))
+    recorded: list[Call] = []
+
+    class Recording(Localizer):
+        def step_batch(  # type: ignore[override]
+            self,
+            beliefs: SparseBeliefs,
+            actions: Sequence[Action | None],
+            segments: Resampled,
+            edge_log_factor: None = None,
+            **kw: Any,
+        ) -> SparseEstimates:
+            recorded.append((beliefs, actions, segments, kw))
+            if len(recorded) == LOCKSTEP_SKIP + LOCKSTEP_CALLS:
+                raise _Enough
+            return super().step_batch(beliefs, actions, segments, edge_log_factor, **kw)
+
+    dry = DryRun.prepare(compile_mission(text, map_), map_, load_profile())
+    recording = Recording(**{f.name: getattr(loc, f.name) for f in fields(loc)})
+    with contextlib.suppress(_Enough):  # the run stops at the last call recorded
+        run_lockstep(replace(dry, localizer=recording), range(trials), slots=trials)
+    return recorded[LOCKSTEP_SKIP:]
+
+
+def lockstep_scenarios(
+    loc: Localizer, map_: Map, trials: int
+) -> tuple[dict[str, Callable[[], object]], str]:
+    """The recorded lock-step calls replayed (one call: all of them in turn): the
+    filter's step with what the Monte Carlo reads of it (:meth:`Localizer.best_sparse`),
+    and the reading alone; and a line on what they hold."""
+    calls = lockstep_calls(loc, map_, trials)
+    stepped = [loc.step_batch(b, a, s, **kw) for b, a, s, kw in calls]
+
+    def step_and_read() -> None:
+        for beliefs, actions, segments, kw in calls:
+            loc.best_sparse(loc.step_batch(beliefs, actions, segments, **kw).beliefs)
+
+    def read() -> None:
+        for estimates in stepped:
+            loc.best_sparse(estimates.beliefs)
+
+    rows = sum(b.count for b, _, _, _ in calls)
+    sparse = sum(int(np.count_nonzero(~e.dense)) for e in stepped)
+    support = sum(int(e.beliefs.states.shape[0]) for e in stepped) / rows
+    about = (
+        f"{len(calls)} calls of {rows / len(calls):.0f} trials, {sparse / rows:.1%} of the rows "
+        f"sparse, {support:.1f} states a row after"
+    )
+    return {"step_batch + best_sparse": step_and_read, "best_sparse": read}, about
+
+
+def one(
+    size: int, repeats: int, no_sharing: bool = False, lockstep: Sequence[int] = ()
+) -> dict[str, object]:
+    """Time one map in this process: ``size`` 0 is maps/paper.yaml, else an NxN grid;
+    with ``lockstep``, the recorded lock-step calls of that many trials each too."""
     profile = load_profile()
     started = time.perf_counter()
     map_ = (
@@ -170,6 +252,14 @@ def one(size: int, repeats: int, no_sharing: bool = False) -> dict[str, object]:
         if label in ("step localized", "step flat"):
             out[label + " kind"] = _kind(call)
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    for trials in lockstep if size else ():
+        calls, about = lockstep_scenarios(loc, map_, trials)
+        out[f"lock step {trials}"] = about
+        for label, call in calls.items():
+            wall, cpu = time_calls(call, repeats, 1.0)
+            key = f"lock step {trials} {label}"  # per call: the replay is LOCKSTEP_CALLS
+            out[key] = [t / LOCKSTEP_CALLS for t in wall]
+            out[key + " cpu"] = [t / LOCKSTEP_CALLS for t in cpu]
     return out
 
 
@@ -184,16 +274,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--grids", type=int, nargs="+", default=[10, 30, 100, 200])
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--unshared", action="store_true", help="also 100x100 unshared")
+    parser.add_argument(
+        "--lockstep",
+        type=int,
+        nargs="*",
+        default=[],
+        metavar="TRIALS",
+        help="also time step_batch + best_sparse as the lock-step Monte Carlo calls them",
+    )
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)  # one map, JSON out
     args = parser.parse_args(argv)
     if args.one is not None:
-        print(json.dumps(one(args.one, args.repeats, args.unshared)))
+        print(json.dumps(one(args.one, args.repeats, args.unshared, args.lockstep)))
         return 0
     runs = [(size, False) for size in [0, *args.grids]] + ([(100, True)] if args.unshared else [])
     for size, no_sharing in runs:
         ran = subprocess.run(
             [sys.executable, __file__, "--one", str(size), "--repeats", str(args.repeats)]
-            + (["--unshared"] if no_sharing else []),
+            + (["--unshared"] if no_sharing else [])
+            + (
+                ["--lockstep", *map(str, args.lockstep)] if args.lockstep and not no_sharing else []
+            ),
             capture_output=True,
             text=True,
         )
@@ -214,15 +315,25 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {kind:22} {timing}" + (f"  ({ran_as})" if ran_as else ""))
         read = "step + read localized"
         print(f"  {read:22} {_ms(row[read], row[read + ' cpu'])}")
+        for trials in args.lockstep if size else ():
+            print(
+                f"  lock step, {trials} trials in flight: {row[f'lock step {trials}']}; per call:"
+            )
+            for label in ("step_batch + best_sparse", "best_sparse"):
+                key = f"lock step {trials} {label}"
+                print(f"    {label:24} {_ms(row[key], row[key + ' cpu'])}")
     print(
         "targets: paper < 0.2 ms; 100x100 localized <= 0.1 ms, flat <= 20 ms "
         f"(wall: median, min-max of {args.repeats} repeats; cpu: median; load average "
         f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
     )
     grids = " ".join(str(g) for g in args.grids)
+    lockstep = " ".join(str(t) for t in args.lockstep)
     print(
         f"command: .venv/bin/python benchmarks/bench_localize_step.py --grids {grids} "
-        f"--repeats {args.repeats}" + (" --unshared" if args.unshared else "")
+        f"--repeats {args.repeats}"
+        + (" --unshared" if args.unshared else "")
+        + (f" --lockstep {lockstep}" if lockstep else "")
     )
     return 0
 

@@ -18,6 +18,8 @@ from roomba_dsl.localize.bayes import (
     entropy_fraction,
     normalize,
     predict,
+    turn_weighted,
+    with_turn_evidence,
 )
 from roomba_dsl.localize.profile import load_profile, profile_from_values
 from roomba_dsl.map.generate import generate_grid
@@ -452,6 +454,26 @@ def test_turn_evidence_matches_the_naive_loops_on_random_maps(
         np.testing.assert_allclose(
             np.exp(log_b), [naive[n] for n in loc.names], rtol=1e-9, atol=1e-12
         )
+
+
+@pytest.mark.parametrize("which", ["paper", "warehouse", "grid"])
+def test_a_rotation_weighs_through_the_nominal_table_bit_for_bit(
+    which: str, paper_map: Map, warehouse_map: Map
+) -> None:
+    """The dense step takes each transition's nominal rotation from a table of the
+    distinct ones (a grid's four; the warehouse's bends many more): the same table of
+    weights as working out every transition's, to the last bit."""
+    the_map = {"paper": paper_map, "warehouse": warehouse_map, "grid": _grid(6, 7, 2)}[which]
+    loc = Localizer.build(the_map, PROFILE)
+    codes = [0, 2, 3, 1, 0]
+    rotations = np.array([0.1, math.pi / 2 + 0.2, -3.0, math.pi, 1e-3])
+    src, prob = loc._src[codes], loc._prob[codes]
+    want = with_turn_evidence(src, prob, rotations, loc.turn_geometry, loc.rotation)
+    table = loc.nominal_table
+    got = turn_weighted(src, prob, table.index[codes], table, rotations, loc.rotation)
+    np.testing.assert_array_equal(got, want)
+    shared = turn_weighted(src[:1], prob[:1], table.index[:1], table, rotations[:1], loc.rotation)
+    np.testing.assert_array_equal(shared, want[:1])
 
 
 def test_a_measured_mis_turn_is_seen_at_the_crossroad_where_it_happens(paper_map: Map) -> None:

@@ -51,7 +51,9 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -334,6 +336,56 @@ def with_turn_evidence(
     src = np.broadcast_to(src, (count, *src.shape[1:]))
     nominal = geometry.nominal_rad(src, np.arange(n)[None, :, None])
     weighted = prob * np.exp(likelihood.log_likelihood(rotations_rad[:, None, None], nominal))
+    return _per_source(src, weighted)
+
+
+@dataclass(frozen=True, eq=False)
+class NominalTable:
+    """Every transition's nominal rotation as an index into its distinct values (a grid
+    has four: its turns are right angles), so that a measured rotation's likelihood is
+    computed once per value, not once per transition (an elementwise function of the
+    same numbers: the same results)."""
+
+    values: FloatArray
+    """(U,) the distinct nominal rotations."""
+    index: npt.NDArray[np.integer[Any]]
+    """(A, N, W) which of them each entry of the reverse tables turns by."""
+
+    @classmethod
+    def build(cls, src: IntArray, geometry: TurnGeometry) -> NominalTable:
+        """From the stacked ``(A, N, W)`` reverse tables (padding turns by something too:
+        its probability, 0, keeps it out)."""
+        nominal = geometry.nominal_rad(src, np.arange(src.shape[1])[None, :, None])
+        values, inverse = np.unique(nominal, return_inverse=True)
+        index: IntArray = np.asarray(inverse, dtype=np.intp).reshape(nominal.shape)
+        if values.shape[0] <= 1 << 16:  # a small index: a grid's is an eighth the size
+            small: npt.NDArray[np.integer[Any]] = index.astype(
+                np.uint8 if values.shape[0] <= 1 << 8 else np.uint16
+            )
+            return cls(values, small)
+        return cls(values, index)
+
+
+def turn_weighted(
+    src: IntArray,
+    prob: FloatArray,
+    index: npt.NDArray[np.integer[Any]],
+    table: NominalTable,
+    rotations_rad: FloatArray,
+    likelihood: RotationLikelihood,
+) -> FloatArray:
+    """:func:`with_turn_evidence`, bit for bit, with the nominal rotations taken from
+    ``table`` (``index``: ``(K, N, W)`` or ``(1, N, W)``, the rows' actions' entries)."""
+    count, values = rotations_rad.shape[0], table.values.shape[0]
+    fit = np.exp(likelihood.log_likelihood(rotations_rad[:, None], table.values[None, :]))
+    at = index + (np.arange(count) * values)[:, None, None]
+    weighted = prob * fit.take(at)
+    return _per_source(np.broadcast_to(src, (count, *src.shape[1:])), weighted)
+
+
+def _per_source(src: IntArray, weighted: FloatArray) -> FloatArray:
+    """``(K, N, W)`` transition weights renormalised so every source's sum to one."""
+    count, n = src.shape[0], src.shape[1]
     flat = src + (np.arange(count) * n)[:, None, None]
     total = np.bincount(flat.ravel(), weights=weighted.ravel(), minlength=count * n)
     out: FloatArray = weighted / np.where(total > 0.0, total, 1.0)[flat]
@@ -648,6 +700,12 @@ class Localizer:
     def size(self) -> int:
         return len(self.names)
 
+    @cached_property
+    def nominal_table(self) -> NominalTable:
+        """The transitions' nominal rotations, built on the first dense step that weighs
+        a measured rotation (a few MB on a large grid; most runs never need it)."""
+        return NominalTable.build(self._src, self.turn_geometry)
+
     # -- beliefs ---------------------------------------------------------------------
 
     def uniform(self) -> FloatArray:
@@ -711,8 +769,13 @@ class Localizer:
             prob = np.array(np.broadcast_to(prob, (count, *prob.shape[1:])))
             rows_src = src if src.shape[0] == 1 else src[turned]
             measured = np.array([rotations_rad[k] for k in turned], dtype=float)
-            prob[turned] = with_turn_evidence(
-                rows_src, prob[turned], measured, self.turn_geometry, self.rotation
+            table = self.nominal_table
+            if codes is None:
+                index = table.index[a : a + 1]
+            else:
+                index = table.index[[codes[k] for k in turned]]
+            prob[turned] = turn_weighted(
+                rows_src, prob[turned], index, table, measured, self.rotation
             )
             if src.shape[0] == 1:
                 src = np.broadcast_to(src, prob.shape)
