@@ -431,19 +431,30 @@ def resampled_costs(
 
 
 def _residual_sums(
-    rx: FloatArray, ry: FloatArray, c0: FloatArray, c1: FloatArray, zx: FloatArray, zy: FloatArray
+    rx: FloatArray,
+    ry: FloatArray,
+    c0: FloatArray,
+    c1: FloatArray,
+    zx: FloatArray,
+    zy: FloatArray,
+    work: tuple[FloatArray, FloatArray, FloatArray] | None = None,
 ) -> FloatArray:
     """J: the sum over the points of ``|r - (c0 + i c1)(zx + i zy)|``, broadcast.
 
     The same operations in the same order whatever the broadcast shapes (and the sum
     runs along the points, the last axis), so both of its callers' layouts give the
-    same numbers bit for bit.
+    same numbers bit for bit. ``work``: three arrays of the broadcast shape to compute
+    in (None: new ones).
     """
-    dx = c0 * zx
-    t = c1 * zy
+    if work is None:
+        shape = np.broadcast_shapes(rx.shape, c0.shape, zx.shape)
+        work = (np.empty(shape), np.empty(shape), np.empty(shape))
+    dx, dy, t = work
+    np.multiply(c0, zx, out=dx)
+    np.multiply(c1, zy, out=t)
     dx -= t
     np.subtract(rx, dx, out=dx)
-    dy = c0 * zy
+    np.multiply(c0, zy, out=dy)
     np.multiply(c1, zx, out=t)
     dy += t
     np.subtract(ry, dy, out=dy)
@@ -453,6 +464,11 @@ def _residual_sums(
     np.sqrt(dx, out=dx)
     sums: FloatArray = np.add.reduce(dx, axis=-1)
     return sums
+
+
+PAIR_BLOCK = 512
+"""Pairs :func:`pair_costs` measures at a time: a block's (P, n) temporaries stay in the
+cache (a few thousand pairs at once ran at half the speed, memory bound)."""
 
 
 def pair_costs(
@@ -470,8 +486,9 @@ def pair_costs(
     least-squares scale, sum of distances), on gathered ``(P, n)`` rows. Real
     arithmetic only, every sum along one pair's points: a pair's J is the same
     whatever the other pairs (numpy's complex loops may fuse a multiply and an add,
-    differently in their vector body and their tail, so they are not used). It may
-    differ from :func:`resampled_costs`, which sums with einsum, in the last bits.
+    differently in their vector body and their tail, so they are not used), so the
+    pairs are measured :data:`PAIR_BLOCK` at a time. It may differ from
+    :func:`resampled_costs`, which sums with einsum, in the last bits.
 
     Args:
         energy: ``(K,)`` each segment's :func:`segment_energies`.
@@ -480,13 +497,50 @@ def pair_costs(
         ``(P,)`` costs in metres (a non-finite segment's pairs are the caller's to
         discard: :class:`Resampled` zeroed its points).
     """
-    rx, ry = bank.x[shapes], bank.y[shapes]
+    count = rows.shape[0]
+    if count <= PAIR_BLOCK:
+        return _pair_block(bank, segments, energy, rows, shapes, scale_min, scale_max, None)
+    out = np.empty(count)
+    block = np.empty((PAIR_BLOCK, bank.points))
+    work = (block, np.empty_like(block), np.empty_like(block))
+    for at in range(0, count, PAIR_BLOCK):
+        end = min(at + PAIR_BLOCK, count)
+        buffers = tuple(w[: end - at] for w in work)
+        out[at:end] = _pair_block(
+            bank, segments, energy, rows[at:end], shapes[at:end], scale_min, scale_max, buffers
+        )
+    return out
+
+
+def _pair_block(
+    bank: ReferenceBank,
+    segments: Resampled,
+    energy: FloatArray,
+    rows: IntArray,
+    shapes: IntArray,
+    scale_min: float,
+    scale_max: float,
+    work: tuple[FloatArray, ...] | None,
+) -> FloatArray:
+    """:func:`pair_costs` of one block of pairs (``work``: three ``(P, n)`` arrays)."""
+    rx, ry = bank.x.take(shapes, axis=0), bank.y.take(shapes, axis=0)
     if segments.x.shape[0] == 1:  # one segment: broadcast it (real arithmetic: the same bits)
         zx, zy, pair_energy = segments.x, segments.y, energy
     else:
-        zx, zy, pair_energy = segments.x[rows], segments.y[rows], energy[rows]
-    dot = np.add.reduce(zx * rx + zy * ry, axis=1)
-    cross = np.add.reduce(zx * ry - zy * rx, axis=1)
+        zx, zy = segments.x.take(rows, axis=0), segments.y.take(rows, axis=0)
+        pair_energy = energy[rows]
+    if work is None:
+        work = (np.empty(rx.shape), np.empty(rx.shape), np.empty(rx.shape))
+    a, b, c = work
+    # dot = sum(zx rx + zy ry), cross = sum(zx ry - zy rx), in the work arrays.
+    np.multiply(zx, rx, out=a)
+    np.multiply(zy, ry, out=b)
+    a += b
+    dot = np.add.reduce(a, axis=1)
+    np.multiply(zx, ry, out=a)
+    np.multiply(zy, rx, out=b)
+    a -= b
+    cross = np.add.reduce(a, axis=1)
     norm = np.sqrt(dot * dot + cross * cross)
     extent = pair_energy > _TINY
     # As in resampled_costs: the clipped scale over the norm; 0 without a best rotation
@@ -496,7 +550,7 @@ def pair_costs(
     factor *= extent
     c0 = (dot * factor)[:, None]
     c1 = (cross * factor)[:, None]
-    return _residual_sums(rx, ry, c0, c1, zx, zy)
+    return _residual_sums(rx, ry, c0, c1, zx, zy, (a, b, c))
 
 
 def segment_energies(segments: Resampled) -> FloatArray:
