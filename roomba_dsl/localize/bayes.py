@@ -71,6 +71,7 @@ from roomba_dsl.localize.sparse import (
     FilterModel,
     SparseBelief,
     SparseBeliefs,
+    SparseOutcome,
     SparseParams,
     SparseTables,
     StateEvidence,
@@ -591,6 +592,18 @@ temporaries stay about 32 MB each (a 100x100 grid: 26 trials at once; the paper 
 every trial in one call)."""
 
 
+def _constant(values: npt.ArrayLike, dtype: type) -> npt.NDArray[Any]:
+    out: npt.NDArray[Any] = np.array(values, dtype=dtype)
+    out.flags.writeable = False
+    return out
+
+
+_NO = _constant([False], bool)
+_NAN = _constant([math.nan], float)
+_CODES = tuple(_constant([code], np.intp) for code in range(len(ACTIONS) + 1))
+"""One trial's action table, by code (the last: no prediction), read-only."""
+
+
 @dataclass(frozen=True, eq=False)
 class Localizer:
     """The Bayes filter for one map: built once (:meth:`build`), then pure steps.
@@ -883,7 +896,7 @@ class Localizer:
         """Whether ``stripes`` say anything here: a count was read, on a map with marks."""
         return stripes is not None and any(k is not None for k in stripes) and self.has_marks
 
-    @property
+    @cached_property
     def has_marks(self) -> bool:
         return bool(self.arrival_marks.any())
 
@@ -970,13 +983,25 @@ class Localizer:
         xy = rows[:, 1:3] if rows.ndim == 2 and rows.shape[1] >= 3 else rows.reshape(-1, 2)
         segments = Resampled.of(xy[None, :, 0], xy[None, :, 1], self.bank.points)
         beliefs = SparseBeliefs.of((belief,))
-        return self.step_batch(
-            beliefs,
-            (action,),
-            segments,
-            edge_log_factor,
-            rotations_rad=(rotation_rad,),
-            stripes=(stripes,),
+        actions, rotations, read = (action,), (rotation_rad,), (stripes,)
+        tried = 0 < belief.states.shape[0] <= self.sparse_limit
+        if tried:  # what step_batch does first for one trial, without its batch's arrays
+            factor = self._sparse_factor(edge_log_factor, actions, rotations)
+            outcome = self._sparse_alone(
+                beliefs, action, segments, factor, self.stripe_evidence(read)
+            )
+            if outcome is not None:
+                return SparseEstimate(
+                    belief=outcome.beliefs.row(0),
+                    log_evidence=float(outcome.log_evidence[0]),
+                    unmatched=False,
+                    reset=False,
+                    dense=False,
+                    lost_entropy_fraction=self.params.lost_entropy_fraction,
+                    dense_entropy_fraction=math.nan,
+                )
+        return self._step_rows(
+            beliefs, actions, segments, edge_log_factor, rotations, read, tried_alone=tried
         ).row(0)
 
     def step_batch(
@@ -1000,17 +1025,42 @@ class Localizer:
                 as an edge factor (:meth:`turn_log_factor`).
             stripes: each trial's stripe count (None: not read).
         """
+        return self._step_rows(
+            beliefs, actions, segments, edge_log_factor, rotations_rad, stripes, tried_alone=False
+        )
+
+    def _step_rows(
+        self,
+        beliefs: SparseBeliefs,
+        actions: Sequence[Action | None],
+        segments: Resampled,
+        edge_log_factor: EdgeLogFactor | None,
+        rotations_rad: Sequence[float | None] | None,
+        stripes: Sequence[int | None] | None,
+        *,
+        tried_alone: bool,
+    ) -> SparseEstimates:
+        """:meth:`step_batch`; ``tried_alone``: one trial whose sparse step
+        :meth:`_sparse_alone` found must be dense (:meth:`step` tried it)."""
         count = beliefs.count
-        limit = self.sparse_params.max_support(self.size)
+        limit = self.sparse_limit
         sizes = beliefs.counts
-        turned = self.turn_log_factor(actions, rotations_rad) if limit > 0 else None
-        sparse_factor = _product(edge_log_factor, turned)
+        sparse_factor = self._sparse_factor(edge_log_factor, actions, rotations_rad)
         read = self.stripe_evidence(stripes)
         dense = (sizes == 0) | (sizes > limit)
         if count == 1 and not dense[0]:  # one trial, sparse: the short way
-            alone = self._sparse_alone(beliefs, actions[0], segments, sparse_factor, read)
-            if alone is not None:
-                return alone
+            if not tried_alone:
+                outcome = self._sparse_alone(beliefs, actions[0], segments, sparse_factor, read)
+                if outcome is not None:
+                    return SparseEstimates(
+                        beliefs=outcome.beliefs,
+                        log_evidence=outcome.log_evidence,
+                        unmatched=_NO,
+                        reset=_NO,
+                        dense=_NO,
+                        lost_entropy_fraction=self.params.lost_entropy_fraction,
+                        dense_entropy_fraction=_NAN,
+                    )
             dense[0] = True  # the same as the general way finds
         evidence, entropy = np.zeros(count), np.full(count, math.nan)
         unmatched, reset = np.zeros(count, dtype=bool), np.zeros(count, dtype=bool)
@@ -1026,7 +1076,7 @@ class Localizer:
             outcome = sparse_step(
                 self.sparse,
                 self.bank,
-                self._model(),
+                self.filter_model,
                 self.sparse_params,
                 beliefs if whole else beliefs.take(rows),
                 codes,
@@ -1082,32 +1132,32 @@ class Localizer:
         segments: Resampled,
         edge_log_factor: EdgeLogFactor | None,
         evidence: StateEvidence | None = None,
-    ) -> SparseEstimates | None:
-        """:meth:`step_batch` of one trial whose step is sparse (None: it must be dense);
-        the same numbers as the general way, with less bookkeeping."""
+    ) -> SparseOutcome | None:
+        """The sparse step of one trial (None: it must be dense); the same numbers as
+        the general way, with less bookkeeping."""
         code = self.sparse.stay if action is None else _ACTION_CODE[action]
         outcome = sparse_step(
             self.sparse,
             self.bank,
-            self._model(),
+            self.filter_model,
             self.sparse_params,
             beliefs,
-            np.array([code], dtype=np.intp),
+            _CODES[code],
             segments,
             edge_log_factor,
             evidence,
         )
-        if not outcome.done.shape[0]:
-            return None
-        return SparseEstimates(
-            beliefs=outcome.beliefs,
-            log_evidence=outcome.log_evidence,
-            unmatched=np.zeros(1, dtype=bool),
-            reset=np.zeros(1, dtype=bool),
-            dense=np.zeros(1, dtype=bool),
-            lost_entropy_fraction=self.params.lost_entropy_fraction,
-            dense_entropy_fraction=np.full(1, math.nan),
-        )
+        return outcome if outcome.done.shape[0] else None
+
+    def _sparse_factor(
+        self,
+        edge_log_factor: EdgeLogFactor | None,
+        actions: Sequence[Action | None],
+        rotations_rad: Sequence[float | None] | None,
+    ) -> EdgeLogFactor | None:
+        """The edge factor of a sparse step: the caller's and the turn evidence's."""
+        turned = self.turn_log_factor(actions, rotations_rad) if self.sparse_limit > 0 else None
+        return _product(edge_log_factor, turned)
 
     def _dense_steps(
         self,
@@ -1182,9 +1232,16 @@ class Localizer:
 
         return factor
 
-    def _model(self) -> FilterModel:
+    @cached_property
+    def filter_model(self) -> FilterModel:
+        """The numbers a sparse step reads."""
         p = self.params
         return FilterModel(p.kidnap_p, p.tau_m, p.gate_m, p.scale_min, p.scale_max, self.far_m)
+
+    @cached_property
+    def sparse_limit(self) -> int:
+        """The largest support a sparse step takes on this map (0: every step dense)."""
+        return self.sparse_params.max_support(self.size)
 
     # -- reading beliefs -------------------------------------------------------------
 

@@ -687,8 +687,8 @@ def _off_support_log(
     """Log of the summed likelihood of ``n`` paths of which ``end - first`` are in the
     length band (at the band's likelihood) and the rest at the floor's."""
     n_band = end - first
-    with np.errstate(divide="ignore"):  # an empty band or rest adds nothing
-        out: FloatArray = np.logaddexp(np.log(n_band) + band_lik, np.log(n - n_band) + floor_lik)
+    # An empty band or rest adds nothing: log 0 (sparse_step's errstate lets it pass).
+    out: FloatArray = np.logaddexp(np.log(n_band) + band_lik, np.log(n - n_band) + floor_lik)
     return out
 
 
@@ -727,6 +727,18 @@ def _probe_shapes(bank: ReferenceBank, first: IntArray, end: IntArray) -> IntArr
 _PROBE_FRACTIONS = np.linspace(0.0, 1.0, PROBES)
 
 
+@lru_cache(maxsize=1024)
+def _probes_of_band(bank: ReferenceBank, first: int, end: int) -> IntArray:
+    """:func:`_probe_shapes` of one row, read-only (a map's bands repeat: its paths
+    come in few lengths)."""
+    shapes: IntArray = _probe_shapes(bank, np.array([first]), np.array([end]))[0]
+    shapes.flags.writeable = False
+    return shapes
+
+
+_ZEROS = _constant(np.zeros(DISTINCT_PAIRS, dtype=np.intp), np.intp)
+
+
 def _correct(
     bank: ReferenceBank,
     model: FilterModel,
@@ -745,11 +757,17 @@ def _correct(
     lengths = bank.sorted_lengths_m
     first = np.searchsorted(lengths, model.scale_min * seg_length, side="left")
     end = np.searchsorted(lengths, model.scale_max * seg_length, side="right")
-    probes = _probe_shapes(bank, first, end)  # (K, PROBES)
     shape = bank.shape_of[q]
-    pair_rows = np.concatenate([rows, np.repeat(np.arange(k), PROBES)])
-    costs_all = _costs(bank, model, segments, pair_rows, np.concatenate([shape, probes.ravel()]))
-    if not segments.finite.all():
+    if k == 1:  # one segment: every pair's row is 0, and its probes are the band's
+        pair_shapes = np.concatenate([shape, _probes_of_band(bank, int(first[0]), int(end[0]))])
+        pair_rows = _ZEROS[: pair_shapes.shape[0]]
+        if pair_shapes.shape[0] > _ZEROS.shape[0]:
+            pair_rows = np.zeros(pair_shapes.shape[0], dtype=np.intp)
+    else:
+        pair_shapes = np.concatenate([shape, _probe_shapes(bank, first, end).ravel()])
+        pair_rows = np.concatenate([rows, np.repeat(np.arange(k), PROBES)])
+    costs_all = _costs(bank, model, segments, pair_rows, pair_shapes)
+    if not np.logical_and.reduce(segments.finite):
         costs_all[~segments.finite[pair_rows]] = math.inf
     floor_lik = -model.gate_m / model.tau_m
     log_lik_all = np.logaddexp(costs_all * (-1.0 / model.tau_m), floor_lik)
