@@ -19,6 +19,7 @@ from roomba_dsl.localize.sparse import SparseBelief, SparseBeliefs, SparseParams
 from roomba_dsl.map.generate import generate_grid
 from roomba_dsl.map.load import map_from_document
 from roomba_dsl.map.model import Action, Map
+from roomba_dsl.sim.stripes import read_stripes
 from roomba_dsl.sim.synthetic import actions_for_route, drive_route, kidnap_track, random_walk
 from tests.naive_filter import naive_step
 
@@ -104,6 +105,46 @@ def test_a_sparse_step_is_the_dense_step_from_the_same_belief(
                 _top_agrees(loc, dense.log_belief, estimate.belief)
             belief = estimate.belief
     assert sparse_steps >= 20  # the comparison is not vacuous
+
+
+@lru_cache(maxsize=2)
+def _marked_grid(rows: int, cols: int, seed: int, marks: int) -> Map:
+    """A generated grid with ``marks`` crossroads taped with 1 to 4 stripes (seeded)."""
+    document = generate_grid(rows, cols, seed=seed)
+    crossroads = {name: dict(value) for name, value in document["crossroads"].items()}
+    rng = np.random.default_rng(seed)
+    for name in rng.choice(sorted(crossroads), size=marks, replace=False).tolist():
+        crossroads[name]["mark"] = int(rng.integers(1, 5))
+    return map_from_document({**document, "crossroads": crossroads})
+
+
+def test_a_sparse_step_reading_stripes_is_the_dense_step_from_the_same_belief() -> None:
+    """On a map with marks, a robot that reads the stripes (the reading model's misses
+    and miscounts) still steps sparse, with the dense step's posterior (its mark term:
+    roomba_dsl.localize.marks) within the tolerance, and its top path."""
+    map_ = _marked_grid(30, 30, 4, 120)
+    loc = Localizer.build(map_, PROFILE)
+    assert loc.has_marks and loc.sparse_limit > 0
+    rng = np.random.default_rng(6)
+    sparse_steps = read_marked = 0
+    for _ in range(8):
+        walk = _walk(map_, rng)
+        belief = loc.initial_sparse(walk.start)
+        for action, samples, truth in zip(walk.actions, walk.samples, walk.truth, strict=True):
+            mark = map_.arrival_mark(truth)
+            stripes = read_stripes(mark, PROFILE.marks, rng)
+            estimate = loc.step(belief, action, samples, stripes=stripes)
+            dense = loc.update(belief.dense(), action, samples, stripes=stripes)
+            if not estimate.dense:
+                sparse_steps += 1
+                read_marked += mark > 0 and stripes > 0
+                got = np.exp(estimate.belief.dense())
+                np.testing.assert_allclose(got, np.exp(dense.log_belief), rtol=0, atol=TOLERANCE)
+                assert got.sum() == pytest.approx(1.0, abs=1e-9)
+                _top_agrees(loc, dense.log_belief, estimate.belief)
+            belief = estimate.belief
+    assert sparse_steps >= 60  # most steps stay sparse where stripes are read
+    assert read_marked >= 10  # and the comparison covers stripes that say something
 
 
 def test_a_sparse_step_is_the_naive_loops_from_the_same_belief() -> None:
