@@ -182,8 +182,13 @@ def test_start_beliefs(paper_map: Map) -> None:
         0.25
     )  # station C: 4 branches
     assert loc.top(loc.initial("c2"), 1) == (("c2", 1.0),)
+    assert loc.initial_sparse("c2").states.tolist() == [loc.index["c2"]]
+    assert loc.is_start("c2") and loc.is_start("B") and loc.is_start("workstation")
+    assert not loc.is_start("nowhere")
     with pytest.raises(KeyError):
         loc.initial("nowhere")
+    with pytest.raises(KeyError):
+        loc.initial_sparse("nowhere")
 
 
 def test_crossroad_belief_sums_the_paths_arriving_there(paper_map: Map) -> None:

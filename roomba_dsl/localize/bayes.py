@@ -623,6 +623,8 @@ class Localizer:
     bank: ReferenceBank
     params: LocalizationParams
     _starts: Mapping[str, tuple[int, ...]]
+    """The paths a belief starts on from each crossroad and station (directed paths:
+    :attr:`index`)."""
     _src: IntArray
     """(A, N, W) every action's reverse-transition sources, in :data:`ACTIONS` order."""
     _prob: FloatArray
@@ -670,8 +672,8 @@ class Localizer:
         }
         for station, crossroad in the_map.stations.items():
             starts.setdefault(station, starts[crossroad])
-        for name in names:
-            starts.setdefault(name, (index[name],))
+        # A directed path's name is read from `index` (a tuple per path here was 15 MB
+        # on a 200x200 grid); a crossroad or station of the same name wins, as before.
         src, prob = _transition_tables(the_map, names)
         arrivals, arrival_weight = _arrival_table(destination, len(crossroads))
         arrival_counts = np.bincount(destination, minlength=len(crossroads))
@@ -738,13 +740,18 @@ class Localizer:
         """
         if start is None:
             return self.uniform()
-        chosen = self._starts[start]
+        chosen = self._start_states(start)
         belief = np.full(self.size, -math.inf)
         belief[list(chosen)] = -math.log(len(chosen))
         return belief
 
     def is_start(self, name: str) -> bool:
-        return name in self._starts
+        return name in self._starts or name in self.index
+
+    def _start_states(self, start: str) -> tuple[int, ...]:
+        """The states ``start`` names (:meth:`initial`). Raises KeyError for no name."""
+        found = self._starts.get(start)
+        return found if found is not None else (self.index[start],)
 
     # -- steps -----------------------------------------------------------------------
 
@@ -965,7 +972,7 @@ class Localizer:
         """
         if start is None:
             return SparseBelief.uniform(self.size)
-        return SparseBelief.on(self.size, self._starts[start])
+        return SparseBelief.on(self.size, self._start_states(start))
 
     def step(
         self,
