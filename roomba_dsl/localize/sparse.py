@@ -570,6 +570,8 @@ def _predict(
     edge_log_factor: EdgeLogFactor | None,
 ) -> _Prior:
     n, k = beliefs.size, beliefs.count
+    if k == 1:
+        return _predict_one(tables, kidnap_p, beliefs, codes, edge_log_factor)
     starts = beliefs.bounds[:-1]
     counts = beliefs.bounds[1:] - starts
     row_of = _row_index(counts) if k > 1 else None
@@ -641,6 +643,63 @@ def _predict(
         spread,
         spread_max,
     )
+
+
+def _predict_one(
+    tables: SparseTables,
+    kidnap_p: float,
+    beliefs: SparseBeliefs,
+    codes: IntArray,
+    edge_log_factor: EdgeLogFactor | None,
+) -> _Prior:
+    """:func:`_predict` of one row, bit for bit: its arrays' operations, and the row's
+    own numbers (the floor's weight, the mass, the spreads) in float arithmetic, which
+    rounds as numpy's does (only +, -, x and /; exp and log stay numpy's)."""
+    n, states = beliefs.size, beliefs.states
+    peak = np.maximum(np.maximum.reduceat(beliefs.log_p, _ZERO_START), beliefs.log_floor)
+    weight = np.exp(beliefs.log_p - peak)  # (T,) in (0, 1]
+    floor_w = float(np.exp(beliefs.log_floor - peak)[0])
+    floor_total = (n - states.shape[0]) * floor_w
+    mass = float(np.add.reduceat(weight, _ZERO_START)[0]) + floor_total
+    code = int(codes[0])
+    dst, prob = tables.dst[code, states], tables.prob[code, states]  # (T, W)
+    flow = prob * weight[:, None]
+    moved = code != tables.stay
+    if edge_log_factor is not None and moved:
+        trial = np.zeros(dst.shape, dtype=np.intp)
+        flow *= np.exp(edge_log_factor(trial, np.broadcast_to(states[:, None], dst.shape), dst))
+    edges = prob.ravel().nonzero()[0]
+    key = dst.ravel()[edges]
+    order = np.argsort(key, kind="stable")  # by state, then as listed
+    key = key[order]
+    first = _group_starts(key)
+    carried = np.add.reduceat(flow.ravel()[edges][order], first)  # sum_j T(q | j) b(j)
+    q = key[first]
+    keep_share = 1.0 - kidnap_p
+    if moved:
+        spread = (keep_share * floor_total + kidnap_p * mass) / n
+        history = keep_share * carried
+        prior = history + spread
+        inflow = float(tables.inflow_max[code])
+        spread_max = keep_share * floor_w * inflow + kidnap_p * mass / n
+    else:
+        history = prior = carried
+        spread = spread_max = floor_w
+    counts = np.array([q.shape[0]], dtype=np.intp)
+    return _Prior(
+        None,
+        q,
+        _ZERO_START,
+        counts,
+        history,
+        prior,
+        peak,
+        np.array([spread]),
+        np.array([spread_max]),
+    )
+
+
+_ZERO_START = _constant([0], np.intp)
 
 
 PROBES = 5
