@@ -23,7 +23,31 @@ step's worst case, as it matches every shape). Each grid runs in its own process
 peak RSS printed is that grid's (map, filter and steps). Prints the median and the range
 (min-max) of several repeats of many steps, and the command:
 
+`--lockstep TRIALS ...` also times `Localizer.step_batch` and `best_sparse` as the
+lock-step Monte Carlo calls them, once per crossroad for every trial in flight: 20 calls
+recorded from a dry-run of a 10-goal `go` mission from a known start (bench_scaling.py's)
+with TRIALS trials at once, replayed; figures per call.
+
     .venv/bin/python benchmarks/bench_localize_step.py [--grids 10 30 100 200] [--repeats 7]
+        [--lockstep 256 2048]
+
+Issue 14, 100x100 grid, CPU ms (medians of 7 repeats), main 9f54009 and after the
+filterstep branch, run back to back on the project's 2-core machine with others'
+work (load average 6.7 and 9.7: both inflated; main gave 0.174 ms localized on a quiet
+machine), `--grids 100 --repeats 7 --lockstep 256 2048`:
+
+| figure | main | after |
+|---|---|---|
+| step localized (sparse) | 0.203 | 0.168 |
+| step + read localized | 0.373 | 0.329 |
+| step flat (dense) | 1.642 | 1.720 (the same code: load) |
+| lock step 256 trials: step_batch + best_sparse | 8.43 | 5.65 |
+| lock step 2048 trials: step_batch + best_sparse | 86.5 | 47.9 |
+| lock step 2048 trials: best_sparse alone | 0.436 | 0.413 |
+
+The localized step is still above the 0.1 ms target (about 0.14 ms on a quiet machine,
+scaling main's 0.174 by the ratio): what is left is some 200 numpy calls on arrays of a
+few to a few hundred numbers, each about half a microsecond.
 """
 
 from __future__ import annotations
@@ -156,6 +180,16 @@ LOCKSTEP_CALLS = 20
 """Lock-step calls recorded and timed (each is one crossroad of every trial in flight)."""
 
 
+def go_mission(the_map: Map, goals: int, seed: int, *, known: bool = True) -> str:
+    """A mission of ``goals`` seeded random `go to` crossroads, from a path arriving at
+    the first crossroad (``known``) or from nowhere known."""
+    rng = random.Random(seed)
+    crossroads = sorted(the_map.crossroads)
+    start = the_map.arriving(crossroads[0])[0].name
+    head = f"start on {start}\n" if known else "start unknown\n"
+    return head + "".join(f"go to {rng.choice(crossroads)}\n" for _ in range(goals))
+
+
 class _Enough(Exception):
     """Raised by the recording filter once it has the calls it needs."""
 
@@ -168,10 +202,7 @@ def lockstep_calls(loc: Localizer, map_: Map, trials: int) -> list[Call]:
     :data:`LOCKSTEP_CALLS` crossroads, ``trials`` trials in flight: a 10-goal `go`
     mission from a known start (the dry-run figure's, bench_scaling.py), recorded from a
     run of it after its first :data:`LOCKSTEP_SKIP` crossroads."""
-    rng = random.Random(0)
-    crossroads = sorted(map_.crossroads)
-    start = map_.arriving(crossroads[0])[0].name
-    text = f"start on {start}\n" + "".join(f"go to {rng.choice(crossroads)}\n" for _ in range(10))
+    text = go_mission(map_, 10, 0)
     recorded: list[Call] = []
 
     class Recording(Localizer):

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from roomba_dsl.errors import RoombaDslError
@@ -54,12 +55,18 @@ def lines() -> list[str]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    return check_lines(lines, __doc__.splitlines()[0])
+
+
+def check_lines(make: Callable[[], list[str]], description: str) -> int:
+    """Print ``make()``'s lines; ``--save FILE`` keeps them, ``--check FILE`` compares
+    (exit 1 if any differ). Also what benchmarks/sparse_hash.py runs."""
+    parser = argparse.ArgumentParser(description=description)
     group = parser.add_mutually_exclusive_group()
     group.add_argument("--save", type=Path, metavar="FILE")
     group.add_argument("--check", type=Path, metavar="FILE")
     args = parser.parse_args()
-    got = lines()
+    got = make()
     print("\n".join(got))
     if args.save:
         args.save.write_text("\n".join(got) + "\n")
