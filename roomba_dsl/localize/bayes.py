@@ -51,7 +51,9 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -69,6 +71,7 @@ from roomba_dsl.localize.sparse import (
     FilterModel,
     SparseBelief,
     SparseBeliefs,
+    SparseOutcome,
     SparseParams,
     SparseTables,
     StateEvidence,
@@ -334,6 +337,56 @@ def with_turn_evidence(
     src = np.broadcast_to(src, (count, *src.shape[1:]))
     nominal = geometry.nominal_rad(src, np.arange(n)[None, :, None])
     weighted = prob * np.exp(likelihood.log_likelihood(rotations_rad[:, None, None], nominal))
+    return _per_source(src, weighted)
+
+
+@dataclass(frozen=True, eq=False)
+class NominalTable:
+    """Every transition's nominal rotation as an index into its distinct values (a grid
+    has four: its turns are right angles), so that a measured rotation's likelihood is
+    computed once per value, not once per transition (an elementwise function of the
+    same numbers: the same results)."""
+
+    values: FloatArray
+    """(U,) the distinct nominal rotations."""
+    index: npt.NDArray[np.integer[Any]]
+    """(A, N, W) which of them each entry of the reverse tables turns by."""
+
+    @classmethod
+    def build(cls, src: IntArray, geometry: TurnGeometry) -> NominalTable:
+        """From the stacked ``(A, N, W)`` reverse tables (padding turns by something too:
+        its probability, 0, keeps it out)."""
+        nominal = geometry.nominal_rad(src, np.arange(src.shape[1])[None, :, None])
+        values, inverse = np.unique(nominal, return_inverse=True)
+        index: IntArray = np.asarray(inverse, dtype=np.intp).reshape(nominal.shape)
+        if values.shape[0] <= 1 << 16:  # a small index: a grid's is an eighth the size
+            small: npt.NDArray[np.integer[Any]] = index.astype(
+                np.uint8 if values.shape[0] <= 1 << 8 else np.uint16
+            )
+            return cls(values, small)
+        return cls(values, index)
+
+
+def turn_weighted(
+    src: IntArray,
+    prob: FloatArray,
+    index: npt.NDArray[np.integer[Any]],
+    table: NominalTable,
+    rotations_rad: FloatArray,
+    likelihood: RotationLikelihood,
+) -> FloatArray:
+    """:func:`with_turn_evidence`, bit for bit, with the nominal rotations taken from
+    ``table`` (``index``: ``(K, N, W)`` or ``(1, N, W)``, the rows' actions' entries)."""
+    count, values = rotations_rad.shape[0], table.values.shape[0]
+    fit = np.exp(likelihood.log_likelihood(rotations_rad[:, None], table.values[None, :]))
+    at = index + (np.arange(count) * values)[:, None, None]
+    weighted = prob * fit.take(at)
+    return _per_source(np.broadcast_to(src, (count, *src.shape[1:])), weighted)
+
+
+def _per_source(src: IntArray, weighted: FloatArray) -> FloatArray:
+    """``(K, N, W)`` transition weights renormalised so every source's sum to one."""
+    count, n = src.shape[0], src.shape[1]
     flat = src + (np.arange(count) * n)[:, None, None]
     total = np.bincount(flat.ravel(), weights=weighted.ravel(), minlength=count * n)
     out: FloatArray = weighted / np.where(total > 0.0, total, 1.0)[flat]
@@ -539,6 +592,18 @@ temporaries stay about 32 MB each (a 100x100 grid: 26 trials at once; the paper 
 every trial in one call)."""
 
 
+def _constant(values: npt.ArrayLike, dtype: type) -> npt.NDArray[Any]:
+    out: npt.NDArray[Any] = np.array(values, dtype=dtype)
+    out.flags.writeable = False
+    return out
+
+
+_NO = _constant([False], bool)
+_NAN = _constant([math.nan], float)
+_CODES = tuple(_constant([code], np.intp) for code in range(len(ACTIONS) + 1))
+"""One trial's action table, by code (the last: no prediction), read-only."""
+
+
 @dataclass(frozen=True, eq=False)
 class Localizer:
     """The Bayes filter for one map: built once (:meth:`build`), then pure steps.
@@ -558,6 +623,8 @@ class Localizer:
     bank: ReferenceBank
     params: LocalizationParams
     _starts: Mapping[str, tuple[int, ...]]
+    """The paths a belief starts on from each crossroad and station (directed paths:
+    :attr:`index`)."""
     _src: IntArray
     """(A, N, W) every action's reverse-transition sources, in :data:`ACTIONS` order."""
     _prob: FloatArray
@@ -605,8 +672,8 @@ class Localizer:
         }
         for station, crossroad in the_map.stations.items():
             starts.setdefault(station, starts[crossroad])
-        for name in names:
-            starts.setdefault(name, (index[name],))
+        # A directed path's name is read from `index` (a tuple per path here was 15 MB
+        # on a 200x200 grid); a crossroad or station of the same name wins, as before.
         src, prob = _transition_tables(the_map, names)
         arrivals, arrival_weight = _arrival_table(destination, len(crossroads))
         arrival_counts = np.bincount(destination, minlength=len(crossroads))
@@ -648,6 +715,12 @@ class Localizer:
     def size(self) -> int:
         return len(self.names)
 
+    @cached_property
+    def nominal_table(self) -> NominalTable:
+        """The transitions' nominal rotations, built on the first dense step that weighs
+        a measured rotation (a few MB on a large grid; most runs never need it)."""
+        return NominalTable.build(self._src, self.turn_geometry)
+
     # -- beliefs ---------------------------------------------------------------------
 
     def uniform(self) -> FloatArray:
@@ -667,13 +740,18 @@ class Localizer:
         """
         if start is None:
             return self.uniform()
-        chosen = self._starts[start]
+        chosen = self._start_states(start)
         belief = np.full(self.size, -math.inf)
         belief[list(chosen)] = -math.log(len(chosen))
         return belief
 
     def is_start(self, name: str) -> bool:
-        return name in self._starts
+        return name in self._starts or name in self.index
+
+    def _start_states(self, start: str) -> tuple[int, ...]:
+        """The states ``start`` names (:meth:`initial`). Raises KeyError for no name."""
+        found = self._starts.get(start)
+        return found if found is not None else (self.index[start],)
 
     # -- steps -----------------------------------------------------------------------
 
@@ -711,8 +789,13 @@ class Localizer:
             prob = np.array(np.broadcast_to(prob, (count, *prob.shape[1:])))
             rows_src = src if src.shape[0] == 1 else src[turned]
             measured = np.array([rotations_rad[k] for k in turned], dtype=float)
-            prob[turned] = with_turn_evidence(
-                rows_src, prob[turned], measured, self.turn_geometry, self.rotation
+            table = self.nominal_table
+            if codes is None:
+                index = table.index[a : a + 1]
+            else:
+                index = table.index[[codes[k] for k in turned]]
+            prob[turned] = turn_weighted(
+                rows_src, prob[turned], index, table, measured, self.rotation
             )
             if src.shape[0] == 1:
                 src = np.broadcast_to(src, prob.shape)
@@ -820,7 +903,7 @@ class Localizer:
         """Whether ``stripes`` say anything here: a count was read, on a map with marks."""
         return stripes is not None and any(k is not None for k in stripes) and self.has_marks
 
-    @property
+    @cached_property
     def has_marks(self) -> bool:
         return bool(self.arrival_marks.any())
 
@@ -889,7 +972,7 @@ class Localizer:
         """
         if start is None:
             return SparseBelief.uniform(self.size)
-        return SparseBelief.on(self.size, self._starts[start])
+        return SparseBelief.on(self.size, self._start_states(start))
 
     def step(
         self,
@@ -907,13 +990,25 @@ class Localizer:
         xy = rows[:, 1:3] if rows.ndim == 2 and rows.shape[1] >= 3 else rows.reshape(-1, 2)
         segments = Resampled.of(xy[None, :, 0], xy[None, :, 1], self.bank.points)
         beliefs = SparseBeliefs.of((belief,))
-        return self.step_batch(
-            beliefs,
-            (action,),
-            segments,
-            edge_log_factor,
-            rotations_rad=(rotation_rad,),
-            stripes=(stripes,),
+        actions, rotations, read = (action,), (rotation_rad,), (stripes,)
+        tried = 0 < belief.states.shape[0] <= self.sparse_limit
+        if tried:  # what step_batch does first for one trial, without its batch's arrays
+            factor = self._sparse_factor(edge_log_factor, actions, rotations)
+            outcome = self._sparse_alone(
+                beliefs, action, segments, factor, self.stripe_evidence(read)
+            )
+            if outcome is not None:
+                return SparseEstimate(
+                    belief=outcome.beliefs.row(0),
+                    log_evidence=float(outcome.log_evidence[0]),
+                    unmatched=False,
+                    reset=False,
+                    dense=False,
+                    lost_entropy_fraction=self.params.lost_entropy_fraction,
+                    dense_entropy_fraction=math.nan,
+                )
+        return self._step_rows(
+            beliefs, actions, segments, edge_log_factor, rotations, read, tried_alone=tried
         ).row(0)
 
     def step_batch(
@@ -937,17 +1032,42 @@ class Localizer:
                 as an edge factor (:meth:`turn_log_factor`).
             stripes: each trial's stripe count (None: not read).
         """
+        return self._step_rows(
+            beliefs, actions, segments, edge_log_factor, rotations_rad, stripes, tried_alone=False
+        )
+
+    def _step_rows(
+        self,
+        beliefs: SparseBeliefs,
+        actions: Sequence[Action | None],
+        segments: Resampled,
+        edge_log_factor: EdgeLogFactor | None,
+        rotations_rad: Sequence[float | None] | None,
+        stripes: Sequence[int | None] | None,
+        *,
+        tried_alone: bool,
+    ) -> SparseEstimates:
+        """:meth:`step_batch`; ``tried_alone``: one trial whose sparse step
+        :meth:`_sparse_alone` found must be dense (:meth:`step` tried it)."""
         count = beliefs.count
-        limit = self.sparse_params.max_support(self.size)
+        limit = self.sparse_limit
         sizes = beliefs.counts
-        turned = self.turn_log_factor(actions, rotations_rad) if limit > 0 else None
-        sparse_factor = _product(edge_log_factor, turned)
+        sparse_factor = self._sparse_factor(edge_log_factor, actions, rotations_rad)
         read = self.stripe_evidence(stripes)
         dense = (sizes == 0) | (sizes > limit)
         if count == 1 and not dense[0]:  # one trial, sparse: the short way
-            alone = self._sparse_alone(beliefs, actions[0], segments, sparse_factor, read)
-            if alone is not None:
-                return alone
+            if not tried_alone:
+                outcome = self._sparse_alone(beliefs, actions[0], segments, sparse_factor, read)
+                if outcome is not None:
+                    return SparseEstimates(
+                        beliefs=outcome.beliefs,
+                        log_evidence=outcome.log_evidence,
+                        unmatched=_NO,
+                        reset=_NO,
+                        dense=_NO,
+                        lost_entropy_fraction=self.params.lost_entropy_fraction,
+                        dense_entropy_fraction=_NAN,
+                    )
             dense[0] = True  # the same as the general way finds
         evidence, entropy = np.zeros(count), np.full(count, math.nan)
         unmatched, reset = np.zeros(count, dtype=bool), np.zeros(count, dtype=bool)
@@ -963,7 +1083,7 @@ class Localizer:
             outcome = sparse_step(
                 self.sparse,
                 self.bank,
-                self._model(),
+                self.filter_model,
                 self.sparse_params,
                 beliefs if whole else beliefs.take(rows),
                 codes,
@@ -1019,32 +1139,32 @@ class Localizer:
         segments: Resampled,
         edge_log_factor: EdgeLogFactor | None,
         evidence: StateEvidence | None = None,
-    ) -> SparseEstimates | None:
-        """:meth:`step_batch` of one trial whose step is sparse (None: it must be dense);
-        the same numbers as the general way, with less bookkeeping."""
+    ) -> SparseOutcome | None:
+        """The sparse step of one trial (None: it must be dense); the same numbers as
+        the general way, with less bookkeeping."""
         code = self.sparse.stay if action is None else _ACTION_CODE[action]
         outcome = sparse_step(
             self.sparse,
             self.bank,
-            self._model(),
+            self.filter_model,
             self.sparse_params,
             beliefs,
-            np.array([code], dtype=np.intp),
+            _CODES[code],
             segments,
             edge_log_factor,
             evidence,
         )
-        if not outcome.done.shape[0]:
-            return None
-        return SparseEstimates(
-            beliefs=outcome.beliefs,
-            log_evidence=outcome.log_evidence,
-            unmatched=np.zeros(1, dtype=bool),
-            reset=np.zeros(1, dtype=bool),
-            dense=np.zeros(1, dtype=bool),
-            lost_entropy_fraction=self.params.lost_entropy_fraction,
-            dense_entropy_fraction=np.full(1, math.nan),
-        )
+        return outcome if outcome.done.shape[0] else None
+
+    def _sparse_factor(
+        self,
+        edge_log_factor: EdgeLogFactor | None,
+        actions: Sequence[Action | None],
+        rotations_rad: Sequence[float | None] | None,
+    ) -> EdgeLogFactor | None:
+        """The edge factor of a sparse step: the caller's and the turn evidence's."""
+        turned = self.turn_log_factor(actions, rotations_rad) if self.sparse_limit > 0 else None
+        return _product(edge_log_factor, turned)
 
     def _dense_steps(
         self,
@@ -1119,9 +1239,16 @@ class Localizer:
 
         return factor
 
-    def _model(self) -> FilterModel:
+    @cached_property
+    def filter_model(self) -> FilterModel:
+        """The numbers a sparse step reads."""
         p = self.params
         return FilterModel(p.kidnap_p, p.tau_m, p.gate_m, p.scale_min, p.scale_max, self.far_m)
+
+    @cached_property
+    def sparse_limit(self) -> int:
+        """The largest support a sparse step takes on this map (0: every step dense)."""
+        return self.sparse_params.max_support(self.size)
 
     # -- reading beliefs -------------------------------------------------------------
 

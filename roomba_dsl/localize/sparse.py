@@ -570,6 +570,8 @@ def _predict(
     edge_log_factor: EdgeLogFactor | None,
 ) -> _Prior:
     n, k = beliefs.size, beliefs.count
+    if k == 1:
+        return _predict_one(tables, kidnap_p, beliefs, codes, edge_log_factor)
     starts = beliefs.bounds[:-1]
     counts = beliefs.bounds[1:] - starts
     row_of = _row_index(counts) if k > 1 else None
@@ -643,6 +645,63 @@ def _predict(
     )
 
 
+def _predict_one(
+    tables: SparseTables,
+    kidnap_p: float,
+    beliefs: SparseBeliefs,
+    codes: IntArray,
+    edge_log_factor: EdgeLogFactor | None,
+) -> _Prior:
+    """:func:`_predict` of one row, bit for bit: its arrays' operations, and the row's
+    own numbers (the floor's weight, the mass, the spreads) in float arithmetic, which
+    rounds as numpy's does (only +, -, x and /; exp and log stay numpy's)."""
+    n, states = beliefs.size, beliefs.states
+    peak = np.maximum(np.maximum.reduceat(beliefs.log_p, _ZERO_START), beliefs.log_floor)
+    weight = np.exp(beliefs.log_p - peak)  # (T,) in (0, 1]
+    floor_w = float(np.exp(beliefs.log_floor - peak)[0])
+    floor_total = (n - states.shape[0]) * floor_w
+    mass = float(np.add.reduceat(weight, _ZERO_START)[0]) + floor_total
+    code = int(codes[0])
+    dst, prob = tables.dst[code, states], tables.prob[code, states]  # (T, W)
+    flow = prob * weight[:, None]
+    moved = code != tables.stay
+    if edge_log_factor is not None and moved:
+        trial = np.zeros(dst.shape, dtype=np.intp)
+        flow *= np.exp(edge_log_factor(trial, np.broadcast_to(states[:, None], dst.shape), dst))
+    edges = prob.ravel().nonzero()[0]
+    key = dst.ravel()[edges]
+    order = np.argsort(key, kind="stable")  # by state, then as listed
+    key = key[order]
+    first = _group_starts(key)
+    carried = np.add.reduceat(flow.ravel()[edges][order], first)  # sum_j T(q | j) b(j)
+    q = key[first]
+    keep_share = 1.0 - kidnap_p
+    if moved:
+        spread = (keep_share * floor_total + kidnap_p * mass) / n
+        history = keep_share * carried
+        prior = history + spread
+        inflow = float(tables.inflow_max[code])
+        spread_max = keep_share * floor_w * inflow + kidnap_p * mass / n
+    else:
+        history = prior = carried
+        spread = spread_max = floor_w
+    counts = np.array([q.shape[0]], dtype=np.intp)
+    return _Prior(
+        None,
+        q,
+        _ZERO_START,
+        counts,
+        history,
+        prior,
+        peak,
+        np.array([spread]),
+        np.array([spread_max]),
+    )
+
+
+_ZERO_START = _constant([0], np.intp)
+
+
 PROBES = 5
 """Shapes measured across the length band to estimate its paths' likelihood."""
 DISTINCT_PAIRS = 64
@@ -687,8 +746,8 @@ def _off_support_log(
     """Log of the summed likelihood of ``n`` paths of which ``end - first`` are in the
     length band (at the band's likelihood) and the rest at the floor's."""
     n_band = end - first
-    with np.errstate(divide="ignore"):  # an empty band or rest adds nothing
-        out: FloatArray = np.logaddexp(np.log(n_band) + band_lik, np.log(n - n_band) + floor_lik)
+    # An empty band or rest adds nothing: log 0 (sparse_step's errstate lets it pass).
+    out: FloatArray = np.logaddexp(np.log(n_band) + band_lik, np.log(n - n_band) + floor_lik)
     return out
 
 
@@ -727,6 +786,18 @@ def _probe_shapes(bank: ReferenceBank, first: IntArray, end: IntArray) -> IntArr
 _PROBE_FRACTIONS = np.linspace(0.0, 1.0, PROBES)
 
 
+@lru_cache(maxsize=1024)
+def _probes_of_band(bank: ReferenceBank, first: int, end: int) -> IntArray:
+    """:func:`_probe_shapes` of one row, read-only (a map's bands repeat: its paths
+    come in few lengths)."""
+    shapes: IntArray = _probe_shapes(bank, np.array([first]), np.array([end]))[0]
+    shapes.flags.writeable = False
+    return shapes
+
+
+_ZEROS = _constant(np.zeros(DISTINCT_PAIRS, dtype=np.intp), np.intp)
+
+
 def _correct(
     bank: ReferenceBank,
     model: FilterModel,
@@ -745,11 +816,17 @@ def _correct(
     lengths = bank.sorted_lengths_m
     first = np.searchsorted(lengths, model.scale_min * seg_length, side="left")
     end = np.searchsorted(lengths, model.scale_max * seg_length, side="right")
-    probes = _probe_shapes(bank, first, end)  # (K, PROBES)
     shape = bank.shape_of[q]
-    pair_rows = np.concatenate([rows, np.repeat(np.arange(k), PROBES)])
-    costs_all = _costs(bank, model, segments, pair_rows, np.concatenate([shape, probes.ravel()]))
-    if not segments.finite.all():
+    if k == 1:  # one segment: every pair's row is 0, and its probes are the band's
+        pair_shapes = np.concatenate([shape, _probes_of_band(bank, int(first[0]), int(end[0]))])
+        pair_rows = _ZEROS[: pair_shapes.shape[0]]
+        if pair_shapes.shape[0] > _ZEROS.shape[0]:
+            pair_rows = np.zeros(pair_shapes.shape[0], dtype=np.intp)
+    else:
+        pair_shapes = np.concatenate([shape, _probe_shapes(bank, first, end).ravel()])
+        pair_rows = np.concatenate([rows, np.repeat(np.arange(k), PROBES)])
+    costs_all = _costs(bank, model, segments, pair_rows, pair_shapes)
+    if not np.logical_and.reduce(segments.finite):
         costs_all[~segments.finite[pair_rows]] = math.inf
     floor_lik = -model.gate_m / model.tau_m
     log_lik_all = np.logaddexp(costs_all * (-1.0 / model.tau_m), floor_lik)
