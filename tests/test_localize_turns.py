@@ -16,6 +16,7 @@ from roomba_dsl.localize.turns import (
     TurnGeometry,
     measure_rotation,
     trip_rotations,
+    wrap_angles_rad,
 )
 from roomba_dsl.map.model import Map
 from roomba_dsl.sim.noise import NoiseModel
@@ -27,6 +28,34 @@ LIKELIHOOD = RotationLikelihood.from_params(PROFILE.localization)
 
 def wrapped(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+_TURN = 2 * math.pi
+_EDGES = [0.0, math.pi, -math.pi, _TURN, -_TURN, 3 * math.pi, -3 * math.pi, 2 * _TURN]
+_EDGES += [-2 * _TURN, 5 * math.pi, -5 * math.pi, math.pi - 1e-16, -math.pi - 1e-16]
+_EDGES += [-_TURN - 1e-16, -3 * math.pi - 1e-15, 2 * _TURN - 1e-15, 1e300, 5e-324]
+
+
+@pytest.mark.parametrize(
+    "angles",
+    [
+        np.array(_EDGES),
+        np.random.default_rng(0).uniform(-3, 3, 1000),  # in range: shifts only
+        np.random.default_rng(1).uniform(-14, 14, (30, 40)),  # up to two turns out
+        np.random.default_rng(2).uniform(-1e4, 1e4, 1000),  # far out: the remainder
+        np.array([]),
+        np.array(-7.5),
+    ],
+    ids=["edges", "in-range", "two-turns", "far", "empty", "scalar"],
+)
+def test_wrap_is_the_remainder_bit_for_bit(angles: np.ndarray) -> None:
+    """The fast wrap gives exactly ``(a + pi) % (2 pi) - pi`` (the filter's numbers,
+    and so every dry-run's, rest on it)."""
+    want = np.asarray((angles + math.pi) % (2 * math.pi) - math.pi)
+    got = wrap_angles_rad(angles)
+    assert got.shape == want.shape
+    assert got.tobytes() == want.tobytes()
+    assert np.all((got >= -math.pi) & (got <= math.pi))
 
 
 def pairs(the_map: Map) -> list[tuple[str, str]]:

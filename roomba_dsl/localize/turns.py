@@ -57,8 +57,34 @@ MAX_GAP_RAD = math.radians(5.0)
 """... nor records whose headings differ by more than this where they meet."""
 
 
-def _wrap(angle_rad: FloatArray) -> FloatArray:
-    return np.asarray((angle_rad + math.pi) % (2 * math.pi) - math.pi)
+_TURN_RAD = 2 * math.pi
+
+
+def wrap_angles_rad(angle_rad: FloatArray | float) -> FloatArray:
+    """Angles wrapped to [-pi, pi): ``(angle + pi) % (2 pi) - pi``, bit for bit.
+
+    ``np.remainder`` is a division and an ``fmod`` per element, and the filter wraps
+    hundreds of thousands of angles a step, nearly all within two turns of the range.
+    There ``fmod`` is one exact subtraction of a turn (Sterbenz: within a factor of two
+    of it) and the floor's sign fix one rounded addition of a turn, so shifting by
+    whole turns gives the same numbers; anything further out (or not finite) takes
+    the remainder as before.
+    """
+    shifted = np.asarray(np.add(angle_rad, math.pi, dtype=float))
+    if shifted.size == 0:
+        return shifted
+    low, high = float(np.min(shifted)), float(np.max(shifted))
+    if not (low >= -2 * _TURN_RAD and high < 2 * _TURN_RAD):  # NaN lands here too
+        out: FloatArray = np.asarray(shifted % _TURN_RAD - math.pi)
+        return out
+    if high >= _TURN_RAD:
+        np.subtract(shifted, _TURN_RAD, out=shifted, where=shifted >= _TURN_RAD)
+    if low < 0.0:
+        np.add(shifted, _TURN_RAD, out=shifted, where=shifted < 0.0)
+        if low < -_TURN_RAD:  # fmod took one turn off; the sign fix adds one more
+            np.add(shifted, _TURN_RAD, out=shifted, where=shifted < 0.0)
+    shifted -= math.pi
+    return shifted
 
 
 def odometry_heading_rad(
@@ -213,7 +239,7 @@ class TurnGeometry:
     def nominal_rad(self, src: IntArray, dst: IntArray) -> FloatArray:
         """The nominal rotation from arriving on ``src`` to leaving on ``dst`` (indices
         into ``names``, any matching shapes), wrapped to [-pi, pi)."""
-        return _wrap(self.depart_rad[dst] - self.arrive_rad[src])
+        return wrap_angles_rad(self.depart_rad[dst] - self.arrive_rad[src])
 
 
 @dataclass(frozen=True, slots=True)
@@ -234,7 +260,7 @@ class RotationLikelihood:
         """``log p(measured | nominal)`` for each nominal rotation (a density per
         radian, on the circle; the two broadcast); the caller mixes it into the
         transition model."""
-        z = _wrap(np.asarray(measured_rad - nominal_rad, dtype=float)) / self.spread_rad
+        z = wrap_angles_rad(np.asarray(measured_rad - nominal_rad, dtype=float)) / self.spread_rad
         core = -0.5 * z * z - math.log(self.spread_rad * math.sqrt(2 * math.pi))
         out: FloatArray = np.logaddexp(
             math.log1p(-self.floor) + core, math.log(self.floor / (2 * math.pi))
