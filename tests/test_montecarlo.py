@@ -134,9 +134,18 @@ def test_workers_give_the_same_results_in_the_same_order() -> None:
     assert seen[-1] == (90, 90) and [d for d, _ in seen] == sorted(d for d, _ in seen)
 
 
-def test_auto_workers_keep_small_runs_in_process() -> None:
+def test_auto_workers_follow_the_planned_work(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two workers where each gets enough crossroads to pay for its fork: many short
+    trials or a few long ones; one for small runs and for a single trial."""
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
     assert auto_workers(10) == 1
-    assert 1 <= auto_workers(100_000) <= 2
+    assert auto_workers(1000, 12) == 1
+    assert auto_workers(2000, 12) == 2
+    assert auto_workers(3000, 3) == 1
+    assert auto_workers(100, 820) == 2
+    assert auto_workers(1, 100_000) == 1
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    assert auto_workers(100_000) == 1
 
 
 class _Interrupt:

@@ -177,12 +177,20 @@ def test_a_batch_of_drives_is_each_drive_alone(paper_map: Map, path: str) -> Non
         draw_noise(draws, k, course, np.random.default_rng(100 + k), model)
     assert (draws.burst_at >= 0).any() and (draws.burst_at < 0).any()
     drives = drive_courses(course, Tracks.of(tracks), draws, PROFILE, model)
+    # The rotation's two headings, weighed over the window columns only.
+    departs, arrives = crossroad_headings_rad(drives.x_m, drives.y_m, drives.phi_rad)
     for k, track in enumerate(tracks):
         alone, next_track = drive_segment(
             course, track, np.random.default_rng(100 + k), PROFILE, model
         )
         np.testing.assert_array_equal(drives.samples(k), alone)
         assert drives.tracks.track(k) == next_track
+        for batched, window, from_end in (
+            (departs[k], DEPART_WINDOW_M, False),
+            (arrives[k], ARRIVE_WINDOW_M, True),
+        ):
+            measured = None if math.isnan(batched) else float(batched)
+            assert measured == odometry_heading_rad(alone, window, from_end=from_end)
 
 
 def test_drives_of_different_paths_padded_together_are_each_drive_alone(paper_map: Map) -> None:

@@ -107,8 +107,8 @@ class DryRun(Simulation):
         Args:
             progress: called with (trials finished, count) as trials finish.
             workers: processes to split the trials over (None: :func:`auto_workers`,
-                two for large runs where two CPUs are free to use, else one). The
-                results do not depend on it.
+                two for runs of many planned crossroads where two CPUs are free to
+                use, else one). The results do not depend on it.
             slots: trials in flight at once per process
                 (:func:`roomba_dsl.execute.pool.run_lockstep`).
         Returns:
@@ -123,7 +123,7 @@ class DryRun(Simulation):
         if count < 1:
             raise UsageError(f"--trials {count}: need at least one trial")
         if workers is None:
-            workers = auto_workers(count)
+            workers = auto_workers(count, len(self.plan.steps) + 1)
         results, complete = run_trials(
             self, range(seed, seed + count), workers=workers, slots=slots, progress=progress
         )

@@ -34,21 +34,26 @@ if TYPE_CHECKING:
 MAX_AUTO_WORKERS = 2
 """Worker processes when the caller leaves it to :func:`auto_workers`: the issue's
 target machine has two cores, and a Monte Carlo run should leave a bigger one usable."""
-MIN_TRIALS_PER_WORKER = 1000
-"""Below this a worker costs more (the fork, the results sent back) than it saves."""
+MIN_CROSSROADS_PER_WORKER = 12_000
+"""Planned crossroads (trials x the plan's crossroads) below which a worker costs more
+(the fork, its own caches of courses and turns, the results sent back) than it saves:
+1,000 trials of the 12-crossroad Table 3 drive (about a second of work), or 15 of a
+10-goal drive across a 100x100 grid (820 planned, over 1,000 driven, a trial)."""
 
 
-def auto_workers(trials: int) -> int:
-    """How many worker processes :func:`run_trials` should use for ``trials`` trials:
-    one (in-process) unless every worker gets at least :data:`MIN_TRIALS_PER_WORKER`,
-    the platform can fork, and the process may use more than one CPU."""
+def auto_workers(trials: int, crossroads: int = 12) -> int:
+    """How many worker processes :func:`run_trials` should use for ``trials`` trials of
+    a plan of ``crossroads`` crossroads: one (in-process) unless every worker gets at
+    least :data:`MIN_CROSSROADS_PER_WORKER` of them and two trials, the platform can
+    fork, and the process may use more than one CPU."""
     if "fork" not in multiprocessing.get_all_start_methods():
         return 1
     try:
         cpus = len(os.sched_getaffinity(0))
     except AttributeError:  # not on every platform
         cpus = os.cpu_count() or 1
-    return max(1, min(MAX_AUTO_WORKERS, cpus, trials // MIN_TRIALS_PER_WORKER))
+    by_work = trials * max(1, crossroads) // MIN_CROSSROADS_PER_WORKER
+    return max(1, min(MAX_AUTO_WORKERS, cpus, by_work, trials // 2))
 
 
 class _CtrlC:

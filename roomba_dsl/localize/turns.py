@@ -126,26 +126,69 @@ def crossroad_headings_rad(
     (:data:`ARRIVE_WINDOW_M` back from the end), the arc lengths computed once. The
     same numbers as the two calls.
 
+    A window covers a few dozen of a drive's hundreds of steps: only the columns some
+    row has in it are weighed (the arc only grows along a row, so they are a run at
+    each end), and the sums run over zeros elsewhere, as wide as before, since their
+    rounding depends on how many terms they have.
+
     Args:
         steps: for rows padded past their end by repeating their last sample, each
             row's own steps (its samples: the first ``steps + 1``). Each window is then
-            summed over the row's own steps, rows of one length together, as the
-            sum's rounding depends on how many terms it has.
+            summed over the row's own steps, rows of one length together.
     """
-    arc, phi = _arc_and_phi(x_m, y_m, phi_rad)
-    # Padding adds steps of no length: the arc's end is the row's own.
-    departs = _window_mean(arc, phi, DEPART_WINDOW_M, steps)
-    arrives = _window_mean(arc[:, -1:] - arc, phi, ARRIVE_WINDOW_M, steps)
+    arc = _arc(x_m, y_m)
+    width = arc.shape[1] - 1
+    if width < 2:
+        phi = _mid_phi(phi_rad)
+        departs = _window_mean(arc, phi, DEPART_WINDOW_M, steps)
+        return departs, _window_mean(arc[:, -1:] - arc, phi, ARRIVE_WINDOW_M, steps)
+    # Departure: the steps before the first column where every row is past the window.
+    into = int(np.searchsorted(np.minimum.reduce(arc, axis=0), DEPART_WINDOW_M[1]))
+    into = min(into, width)
+    departs = _mean(
+        *_overlaps(arc[:, : into + 1], _mid_phi(phi_rad[:, : into + 1]), DEPART_WINDOW_M),
+        DEPART_WINDOW_M,
+        steps,
+        0,
+        width,
+    )
+    # Arrival: from the last column where every row is still short of it (padding adds
+    # steps of no length: a row's end is its own); a margin for the subtraction's rounding.
+    short = float(np.min(arc[:, -1])) - ARRIVE_WINDOW_M[1] - 1e-9
+    first = max(int(np.searchsorted(np.maximum.reduce(arc, axis=0), short, side="right")) - 1, 0)
+    back = arc[:, -1:] - arc[:, first:]
+    arrives = _mean(
+        *_overlaps(back, _mid_phi(phi_rad[:, first:]), ARRIVE_WINDOW_M),
+        ARRIVE_WINDOW_M,
+        steps,
+        first,
+        width,
+    )
     return departs, arrives
+
+
+def _arc(x_m: FloatArray, y_m: FloatArray) -> FloatArray:
+    """Each sample's arc length from the first."""
+    count, n = x_m.shape
+    arc = np.empty((count, n))
+    arc[:, 0] = 0.0
+    np.add.accumulate(
+        np.hypot(np.diff(x_m, axis=1), np.diff(y_m, axis=1)), axis=1, out=arc[:, 1:]
+    )  # np.cumsum, without its wrapper
+    return arc
+
+
+def _mid_phi(phi_rad: FloatArray) -> FloatArray:
+    """Each step's mean ``phi``."""
+    out: FloatArray = 0.5 * (phi_rad[:, :-1] + phi_rad[:, 1:])
+    return out
 
 
 def _arc_and_phi(
     x_m: FloatArray, y_m: FloatArray, phi_rad: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """Each sample's arc length from the first, and each step's mean ``phi``."""
-    steps = np.hypot(np.diff(x_m, axis=1), np.diff(y_m, axis=1))
-    arc = np.concatenate([np.zeros((steps.shape[0], 1)), np.cumsum(steps, axis=1)], axis=1)
-    return arc, 0.5 * (phi_rad[:, :-1] + phi_rad[:, 1:])
+    return _arc(x_m, y_m), _mid_phi(phi_rad)
 
 
 def _window_mean(
@@ -156,20 +199,47 @@ def _window_mean(
 ) -> FloatArray:
     """The length-weighted mean of ``phi`` over ``window_m`` of ``arc`` (NaN: covered
     too little); the sums over each row's own ``steps`` where given."""
+    return _mean(*_overlaps(arc, phi, window_m), window_m, steps, 0, phi.shape[1])
+
+
+def _overlaps(
+    arc: FloatArray, phi: FloatArray, window_m: tuple[float, float]
+) -> tuple[FloatArray, FloatArray]:
+    """Each step's share of the window (a step's arc runs between its two samples),
+    and that share times the step's ``phi``."""
     near, far = window_m
-    # Each step's share of the window (a step's arc runs between its two samples).
     lo, hi = np.minimum(arc[:, :-1], arc[:, 1:]), np.maximum(arc[:, :-1], arc[:, 1:])
     overlap = np.clip(np.minimum(hi, far) - np.maximum(lo, near), 0.0, None)
-    weights = overlap * phi
-    if steps is None:
-        covered = np.add.reduce(overlap, axis=1)
-        weighted = np.add.reduce(weights, axis=1)
-    else:
-        covered, weighted = np.empty(arc.shape[0]), np.empty(arc.shape[0])
+    return overlap, overlap * phi
+
+
+def _mean(
+    overlap: FloatArray,
+    weights: FloatArray,
+    window_m: tuple[float, float],
+    steps: npt.NDArray[np.intp] | None,
+    first: int,
+    width: int,
+) -> FloatArray:
+    """The window's mean from the ``overlap`` and ``weights`` of steps ``first`` on of
+    rows ``width`` steps long (the other steps: none of the window)."""
+    count = overlap.shape[0]
+    sums = []
+    for part in (overlap, weights):
+        if first or part.shape[1] != width:
+            full = np.zeros((count, width))
+            full[:, first : first + part.shape[1]] = part
+            part = full
+        if steps is None:
+            sums.append(np.add.reduce(part, axis=1))
+            continue
+        total = np.empty(count)
         for n in np.unique(steps).tolist():
             rows = np.flatnonzero(steps == n)
-            covered[rows] = np.add.reduce(np.ascontiguousarray(overlap[rows, :n]), axis=1)
-            weighted[rows] = np.add.reduce(np.ascontiguousarray(weights[rows, :n]), axis=1)
+            total[rows] = np.add.reduce(np.ascontiguousarray(part[rows, :n]), axis=1)
+        sums.append(total)
+    covered, weighted = sums
+    near, far = window_m
     enough = covered >= MIN_COVER * (far - near)
     out: FloatArray = np.where(enough, weighted / np.where(enough, covered, 1.0), np.nan)
     return out
