@@ -98,6 +98,8 @@ class _Trial:
     rng: np.random.Generator
     start: str
     driving: str
+    course: Course
+    """:attr:`driving`'s course."""
     trip: Trip
 
 
@@ -152,12 +154,12 @@ class _Slots:
     def clear(self, slot: int) -> None:
         self.trials[slot] = None
 
-    def by_kind(self, course: Callable[[str], Course]) -> dict[tuple[int, bytes], list[_Trial]]:
+    def by_kind(self) -> dict[tuple[int, bytes], list[_Trial]]:
         """The running trials, grouped by the kind of course they are driving."""
         groups: dict[tuple[int, bytes], list[_Trial]] = {}
         for trial in self.trials:
             if trial is not None:
-                groups.setdefault(course(trial.driving).kind, []).append(trial)
+                groups.setdefault(trial.course.kind, []).append(trial)
         return groups
 
     def tracks_at(self, rows: npt.NDArray[np.intp]) -> Tracks:
@@ -192,7 +194,7 @@ def run_slots(
             return
         rng = np.random.default_rng(seeds[index])
         start = sim.true_start(rng)
-        table.seat(_Trial(slot, index, rng, start, start, Trip(pilot_start)))
+        table.seat(_Trial(slot, index, rng, start, start, course(start), Trip(pilot_start)))
 
     paths = sim.the_map.directed_paths
     courses: dict[str, Course] = {}
@@ -205,8 +207,8 @@ def run_slots(
 
     for slot in range(slots):
         admit(slot)
-    while groups := table.by_kind(course):
-        running, beliefs = _drive_and_filter(sim, table, groups, course)
+    while groups := table.by_kind():
+        running, beliefs = _drive_and_filter(sim, table, groups)
         ended: list[tuple[int, RunResult]] = []
         for trial, belief in zip(running, beliefs, strict=True):
             decision = crossroad(pilot, trial.trip, belief, trial.driving)
@@ -222,6 +224,7 @@ def run_slots(
             else:
                 chosen = turns.draw(trial.driving, decision.action, trial.rng)
             trial.driving = chosen.depart_on.name
+            trial.course = course(trial.driving)
         if ended:
             emit(ended)
 
@@ -271,7 +274,6 @@ def _drive_and_filter(
     sim: Simulation,
     table: _Slots,
     groups: dict[tuple[int, bytes], list[_Trial]],
-    course_of: Callable[[str], Course],
 ) -> tuple[list[_Trial], list[Belief]]:
     """The batched numerics of one step: every running trial drives its directed path
     to the next crossroad, and the filter takes in the segment. Returns the trials in
@@ -283,7 +285,7 @@ def _drive_and_filter(
     stripes: list[int | None] | None = [] if sim.the_map.arrival_marks else None
     marks = sim.profile.marks
     for members, ragged in _batches(groups):
-        driven = [course_of(trial.driving) for trial in members]
+        driven = [trial.course for trial in members]
         if ragged:
             draws, stacked = NoiseDraws.ragged(driven), Course.ragged(driven)
         else:

@@ -113,10 +113,11 @@ def integrate_wheel_travel_batch(
     # eq. 2-4: v T = (ds_r + ds_l) / 2 along the heading *before* the step (Euler).
     travel = right + left
     travel *= 0.5
-    before = np.ascontiguousarray(phi[:, :-1])
+    before = phi[:, :-1]
+    moved = np.empty((k, n))
     out = []
     for trig, origin in ((np.cos, x0_m), (np.sin, y0_m)):
-        moved = trig(before)
+        trig(before, out=moved)
         moved *= travel
         coordinate = np.empty((k, n + 1))
         coordinate[:, 0] = 0.0

@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 import numpy.typing as npt
@@ -148,10 +148,11 @@ class Course:
         """How many standard normals a drive of it draws (:class:`NoiseDraws`)."""
         return int(2 * self.ds.shape[0] + self.rot_at.shape[0] + 1)
 
-    @property
+    @cached_property
     def kind(self) -> tuple[int, bytes]:
         """Courses of one kind (as many steps, rotations at the same steps) stack
-        (:meth:`stack`) and drive together."""
+        (:meth:`stack`) and drive together. Kept: the lock step asks it of every trial
+        at every crossroad."""
         return self.ds.shape[-1], self.rot_at.tobytes()
 
     @classmethod
@@ -204,17 +205,26 @@ class Course:
         distinct = list({id(c): c for c in courses}.values())
         slot = {id(c): i for i, c in enumerate(distinct)}
         take = np.array([slot[id(c)] for c in courses])
-        longest = max(c.ds.shape[0] for c in distinct)
-        turns = max(c.rot_at.shape[0] for c in distinct)
+        n = np.array([c.ds.shape[0] for c in distinct])
+        r = np.array([c.rot_at.shape[0] for c in distinct])
+        longest, turns = int(n.max()), int(r.max())
+        # Each row's own values, then the padding: one scatter per field (the rows in
+        # order, as the mask's True entries are), not a loop over the rows.
+        own = np.arange(longest)[None] < n[:, None]
         ds, dth, decay = (np.zeros((len(distinct), longest)) for _ in range(3))
-        t_rel = np.empty((len(distinct), longest + 1))
+        ds[own] = np.concatenate([c.ds for c in distinct])
+        dth[own] = np.concatenate([c.dth for c in distinct])
+        decay[own] = np.concatenate([c.decay_step for c in distinct])
+        ends = np.array([c.t_rel_s[-1] for c in distinct])
+        t_rel = np.repeat(ends[:, None], longest + 1, axis=1)
+        t_rel[np.arange(longest + 1)[None] <= n[:, None]] = np.concatenate(
+            [c.t_rel_s for c in distinct]
+        )
+        turned = np.arange(turns)[None] < r[:, None]
         rot_at = np.full((len(distinct), turns), longest, dtype=np.intp)
         rot_weight = np.zeros((len(distinct), turns))
-        for row, c in enumerate(distinct):
-            n, r = c.ds.shape[0], c.rot_at.shape[0]
-            ds[row, :n], dth[row, :n], decay[row, :n] = c.ds, c.dth, c.decay_step
-            t_rel[row, : n + 1], t_rel[row, n + 1 :] = c.t_rel_s, c.t_rel_s[-1]
-            rot_at[row, :r], rot_weight[row, :r] = c.rot_at, c.rot_weight
+        rot_at[turned] = np.concatenate([c.rot_at for c in distinct])
+        rot_weight[turned] = np.concatenate([c.rot_weight for c in distinct])
         return StackedCourse(
             ds[take],
             dth[take],
@@ -225,8 +235,8 @@ class Course:
             np.array([c.first_heading_rad for c in distinct])[take],
             np.array([c.last_heading_rad for c in distinct])[take],
             courses[0].gain,
-            steps=np.array([c.ds.shape[0] for c in distinct])[take],
-            turns=np.array([c.rot_at.shape[0] for c in distinct])[take],
+            steps=n[take],
+            turns=r[take],
         )
 
 

@@ -43,6 +43,9 @@ class TurnModel:
     def __init__(self, the_map: Map) -> None:
         self._map = the_map
         self._memo: dict[tuple[str, Action], tuple[tuple[Exit, ...], list[float]]] = {}
+        self._cdfs: dict[tuple[float, ...], list[float]] = {}
+        """Each distinct cumulative list once: a grid has a few hundred thousand
+        (path, action) entries and a handful of distinct lists."""
 
     def draw(self, arrived: str, action: Action, rng: np.random.Generator) -> Exit:
         """The exit really taken, drawn from ``rng``."""
@@ -54,7 +57,8 @@ class TurnModel:
             p = p / p.sum()
             cdf = p.cumsum()
             cdf /= cdf[-1]
-            entry = self._memo[key] = (exits, cdf.tolist())
+            values = cdf.tolist()
+            entry = self._memo[key] = (exits, self._cdfs.setdefault(tuple(values), values))
         exits, cdf = entry
         return exits[bisect.bisect_right(cdf, rng.random())]
 
