@@ -157,9 +157,11 @@ class Course:
 
     @classmethod
     def stack(cls, courses: Sequence[Course]) -> StackedCourse:
-        """K courses of one :attr:`kind` (and one noise model), one row each."""
+        """K courses of one :attr:`kind` (and one noise model), one row each; one row
+        that broadcasts over K when they are all the same course (a group that drives
+        one path: the drive reads one row of it, not K copies)."""
         first = courses[0]
-        if len(courses) == 1:
+        if all(c is first for c in courses):
             return StackedCourse(
                 first.ds[None],
                 first.dth[None],
@@ -242,10 +244,11 @@ class Course:
 
 @dataclass(frozen=True, eq=False)
 class StackedCourse:
-    """K courses as ``(K, ...)`` rows (see :class:`Course`): what :func:`drive_courses`
-    drives when the trials drive different paths. Of one kind (:meth:`Course.stack`),
-    or of several, padded (:meth:`Course.ragged`: then ``rot_at`` is ``(K, R)``, one
-    row each, and :attr:`steps` and :attr:`turns` are set)."""
+    """K courses as ``(K, ...)`` rows (see :class:`Course`; ``(1, ...)`` where all K are
+    one): what :func:`drive_courses` drives when the trials drive different paths. Of
+    one kind (:meth:`Course.stack`), or of several, padded (:meth:`Course.ragged`: then
+    ``rot_at`` is ``(K, R)``, one row each, and :attr:`steps` and :attr:`turns` are
+    set)."""
 
     ds: FloatArray
     dth: FloatArray
