@@ -13,6 +13,13 @@ process's peak RSS, from ``os.wait4``):
 
 Dry-runs on large grids are long: ``--trials`` sets N per grid (the table says which
 N ran). Missions are seeded (``random.Random(0)``), so every run measures the same work.
+The 100x100 dry-run (1,000 trials, 820 crossroads planned, 1,145 driven a trial) now
+runs on two worker processes (the default follows the planned crossroads, not the
+trials): 145 s of CPU in all and 411 s wall at a load average of 7-9 on the two cores,
+against 136 s of CPU and 523 s wall in one process before (the same load; 545 and 462 MB
+peak per process). Not measured on an idle machine; the set-up (about 8 s in one
+process) plus the rest of the CPU time split over two cores is about 77 s: over the
+60 s target.
 
     .venv/bin/python benchmarks/bench_scaling.py [--grids 10 30 100 200]
         [--trials 1000 1000 1000 100] [--skip-dry-run]
