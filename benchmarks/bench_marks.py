@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import random
 import statistics
 import subprocess
 import sys
@@ -44,10 +45,16 @@ import numpy as np
 from roomba_dsl.cli.lookalikes import mission_needs
 from roomba_dsl.contract import Segment, SegmentEnd
 from roomba_dsl.execute.dryrun import DryRun
-from roomba_dsl.localize.lint import Need, Proposal, lookalike_warnings, propose_marks
-from roomba_dsl.localize.localisability import DEPTH, SAMPLES, LookalikeModel
+from roomba_dsl.localize.lint import (
+    Need,
+    ProposedMark,
+    lookalike_warnings,
+    propose_marks,
+    settle,
+)
+from roomba_dsl.localize.localisability import DEPTH, Confidence, LookalikeModel
 from roomba_dsl.localize.odometry import Pose
-from roomba_dsl.localize.profile import RobotProfile, load_profile
+from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.map.generate import generate_grid
 from roomba_dsl.map.load import load_map_bytes, map_from_document
 from roomba_dsl.map.model import Action, Map, Turn
@@ -80,16 +87,25 @@ def lookalike_scenario(_seed: int) -> Scenario:
     return Scenario("lookalike (issue 13)", dict(located.value), mission)
 
 
+STATIONS = "".join(f"go to {s}\n" for s in ("workstation1", "charger", "workstation2", "store"))
+
+
 def grid_scenario(seed: int) -> Scenario:
     document = generate_grid(30, 30, seed=seed)
-    stations = "".join(f"go to {s}\n" for s in ("workstation1", "charger", "workstation2"))
-    mission = f"start on e0_0h2\n{stations}go to store\n"
-    return Scenario(f"grid 30x30 seed {seed}", document, mission)
+    return Scenario(f"grid 30x30 seed {seed}", document, f"start on e0_0h2\n{STATIONS}")
 
 
-def with_marks(document: dict[str, Any], proposal: Proposal) -> dict[str, Any]:
+def unknown_scenario(seed: int) -> Scenario:
+    """The grid put down anywhere: what the greedy gives, and marks at a share of it."""
+    document = generate_grid(30, 30, seed=seed)
+    return Scenario(
+        f"grid 30x30 seed {seed}, start unknown", document, f"start unknown\n{STATIONS}"
+    )
+
+
+def with_marks(document: dict[str, Any], marks: Sequence[ProposedMark]) -> dict[str, Any]:
     crossroads = {name: dict(value) for name, value in document["crossroads"].items()}
-    for mark in proposal.marks:
+    for mark in marks:
         crossroads[mark.crossroad]["mark"] = mark.stripes
     return {**document, "crossroads": crossroads}
 
@@ -171,9 +187,8 @@ def report(scenario: Scenario, trials: int, measure: int) -> bool:
     needs = mission_needs(plan)
     check_s, model_and_results = cpu_s(lambda: _check(bare, needs))
     model, results = model_and_results
-    warnings = lookalike_warnings(zip(needs, results, strict=True), {}, bare.arrival_mark)
     propose_s, proposal = cpu_s(lambda: propose_marks(model, needs, PROFILE.marks))
-    marked = map_from_document(with_marks(scenario.document, proposal))
+    warnings = lookalike_warnings(zip(needs, results, strict=True), {}, proposal)
     print(f"\n== {scenario.name}: {scenario.mission.strip().replace(chr(10), '; ')}")
     print(
         f"  check: {len(warnings)} warning(s) {sorted({w.code for w in warnings})} "
@@ -182,8 +197,26 @@ def report(scenario: Scenario, trials: int, measure: int) -> bool:
         + f" in {propose_s:.2f} s CPU"
         + ("" if proposal.complete else " (needs still short)")
     )
+    for need, before, after in zip(needs, proposal.before, proposal.after, strict=True):
+        print(
+            f"    {need.crossroad or 'put down anywhere'}: p {before.mean:.2f} -> "
+            f"{after.mean:.2f}, one in ten {before.low:.2f} -> {after.low:.2f}"
+        )
+    maps = [
+        ("without marks", bare),
+        ("with the marks", map_from_document(with_marks(scenario.document, proposal.marks))),
+    ]
+    share = proposal.anywhere
+    if share is not None:
+        print(
+            f"  put down anywhere, marks at {share.marked} of {share.crossroads} crossroads "
+            f"(random counts): p {share.confidence.mean:.2f}, one in ten "
+            f"{share.confidence.low:.2f}{'' if share.met else ', still short'}"
+        )
+        laid = with_marks(scenario.document, [*proposal.marks, *share.laid])
+        maps.append((f"{len(share.laid)} more marks", map_from_document(laid)))
     ok = bool(warnings)
-    for label, the_map in (("without marks", bare), ("with the marks", marked)):
+    for label, the_map in maps:
         dry = DryRun.prepare(compile_mission(scenario.mission, the_map), the_map, PROFILE)
         summary, _ = dry.trials(trials, 0)
         wrong = summary.outcomes.get("wrong_place", 0)
@@ -192,15 +225,16 @@ def report(scenario: Scenario, trials: int, measure: int) -> bool:
             f"(95% CI {summary.ci95[0]:.1%}..{summary.ci95[1]:.1%}), wrong_place {wrong}, "
             f"mean crossroads {summary.mean_crossroads:.1f}, outcomes {summary.outcomes}"
         )
-        if the_map is marked:
+        if label == "with the marks" and proposal.complete:
             ok = ok and summary.success_rate >= 0.995 and wrong == 0
         _compare(dry, needs, measure)
     return ok
 
 
-def _check(the_map: Map, needs: Sequence[Need]) -> tuple[LookalikeModel, list[Any]]:
+def _check(the_map: Map, needs: Sequence[Need]) -> tuple[LookalikeModel, tuple[Confidence, ...]]:
+    """What `validate` computes for the warnings (before the hints' proposal)."""
     model = LookalikeModel.build(the_map, PROFILE)
-    return model, [need.evaluate(model, DEPTH, SAMPLES) for need in needs]
+    return model, settle(model, needs)
 
 
 def _compare(dry: DryRun, needs: Sequence[Need], trials: int) -> None:
@@ -232,36 +266,69 @@ def speed(runs: int) -> None:
         command = [*CLI, "map", "generate", "--grid", "100x100", "--out", path]
         subprocess.run(command, check=True, capture_output=True)
         data = Path(path).read_bytes()
-        load, check, wall, cpu = [], [], [], []
+        loaded = load_map_bytes(path, data, PROFILE.marks.layout)
+        mission = os.path.join(folder, "goals.mission")
+        Path(mission).write_text(_goals_mission(loaded, 100))
+        load, check, goals = [], [], []
+        validate: tuple[list[float], list[float]] = ([], [])
+        compile_: tuple[list[float], list[float]] = ([], [])
+        plan = compile_mission(Path(mission).read_text(), loaded)
         for _ in range(runs):
             load_s, loaded = cpu_s(lambda: load_map_bytes(path, data, PROFILE.marks.layout))
-            check_s, _ = cpu_s(lambda m=loaded: _cli_check(path, data, m, PROFILE))
             load.append(load_s)
-            check.append(check_s)
-            before = os.times()
-            started = time.perf_counter()
-            subprocess.run([*CLI, "validate", path], capture_output=True, check=False)
-            wall.append(time.perf_counter() - started)
-            after = os.times()
-            cpu.append(
-                after.children_user
-                - before.children_user
-                + after.children_system
-                - before.children_system
-            )
+            check.append(cpu_s(lambda m=loaded: _validate_check(path, data, m))[0])
+            goals.append(cpu_s(lambda m=loaded: _compile_check(path, data, m, plan))[0])
+            _end_to_end([*CLI, "validate", path], *validate)
+            _end_to_end([*CLI, "compile", mission, "--map", path, "--json"], *compile_)
     print(f"\n== the check's cost, 100x100 grid ({runs} runs, medians, ranges in brackets)")
     print(f"  load and check the map (validate before): {_med(load)} CPU")
-    print(f"  the localisability check added:           {_med(check)} CPU")
-    print(f"  `roomba-dsl validate grid100.yaml`:        {_med(wall)} wall, {_med(cpu)} CPU")
+    print(f"  the localisability check added (4 stations): {_med(check)} CPU")
+    print(
+        f"  `roomba-dsl validate grid100.yaml`:        {_med(validate[0])} wall, "
+        f"{_med(validate[1])} CPU"
+    )
+    print(f"  compile's check of a 100-goal mission:     {_med(goals)} CPU")
+    print(
+        f"  `roomba-dsl compile goals.mission --map grid100.yaml --json`: "
+        f"{_med(compile_[0])} wall, {_med(compile_[1])} CPU"
+    )
     print(f"  ({_load_average()})")
 
 
-def _cli_check(path: str, data: bytes, the_map: Map, profile: RobotProfile) -> object:
+def _goals_mission(the_map: Map, goals: int) -> str:
+    """`start on` and ``goals`` `go to` lines to seeded random crossroads (as
+    bench_compile.py writes it)."""
+    rng = random.Random(0)
+    crossroads = sorted(the_map.crossroads)
+    start = the_map.arriving(crossroads[0])[0].name
+    return f"start on {start}\n" + "".join(
+        f"go to {rng.choice(crossroads)}\n" for _ in range(goals)
+    )
+
+
+def _end_to_end(argv: list[str], wall: list[float], cpu: list[float]) -> None:
+    before = os.times()
+    started = time.perf_counter()
+    subprocess.run(argv, capture_output=True, check=False)
+    wall.append(time.perf_counter() - started)
+    after = os.times()
+    cpu.append(
+        after.children_user - before.children_user + after.children_system - before.children_system
+    )
+
+
+def _validate_check(path: str, data: bytes, the_map: Map) -> object:
     import numpy  # noqa: F401  (what validate now imports: counted in its CPU time above)
 
-    from roomba_dsl.cli.lookalikes import lookalike_diagnostics, station_needs
+    from roomba_dsl.cli.lookalikes import check_lookalikes, station_needs
 
-    return lookalike_diagnostics(path, data, the_map, profile, station_needs(the_map))
+    return check_lookalikes(path, data, the_map, PROFILE, station_needs(the_map))
+
+
+def _compile_check(path: str, data: bytes, the_map: Map, plan: Any) -> object:
+    from roomba_dsl.cli.lookalikes import lookalike_diagnostics
+
+    return lookalike_diagnostics(path, data, the_map, PROFILE, mission_needs(plan))
 
 
 def _med(values: list[float]) -> str:
@@ -279,6 +346,7 @@ def _load_average() -> str:
 SCENARIOS: dict[str, Callable[[int], Scenario]] = {
     "lookalike": lookalike_scenario,
     "grid30": grid_scenario,
+    "unknown30": unknown_scenario,
 }
 
 
@@ -287,6 +355,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trials", type=int, default=1000, help="dry-run trials per run")
     parser.add_argument("--measure", type=int, default=200, help="trials for the comparison")
     parser.add_argument("--seeds", type=int, default=2, help="more 30x30 grids (seeds 1..)")
+    parser.add_argument(
+        "--seed-trials", type=int, default=None, help="trials on those (default: --trials / 5)"
+    )
     parser.add_argument("--runs", type=int, default=3, help="runs of the speed figure")
     parser.add_argument(
         "--scenario", choices=[*SCENARIOS, "all", "none"], default="all", help="none: speed only"
@@ -302,7 +373,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, make in chosen.items():
         seeds = range(1 + args.seeds) if name == "grid30" else range(1)
         for seed in seeds:
-            trials = args.trials if seed == 0 else max(1, args.trials // 5)
+            more = args.seed_trials or max(1, args.trials // 5)
+            trials = args.trials if seed == 0 else more
             measure = args.measure if seed == 0 else args.measure // 4
             ok = report(make(seed), trials, measure) and ok
     if args.runs:

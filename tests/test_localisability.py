@@ -4,6 +4,7 @@ them apart, marks proposed that fix it, and the filter's use of the stripes it r
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 from pathlib import Path
@@ -12,9 +13,24 @@ import numpy as np
 import pytest
 
 from roomba_dsl.cli import main
+from roomba_dsl.errors import MapError
 from roomba_dsl.localize.bayes import Localizer
-from roomba_dsl.localize.lint import Need, propose_marks
-from roomba_dsl.localize.localisability import LookalikeModel, arrival_confidence
+from roomba_dsl.localize.lint import (
+    SHARES,
+    Need,
+    OverBudget,
+    _counts_with_room,
+    lookalike_warnings,
+    marked_share,
+    propose_marks,
+    settle,
+)
+from roomba_dsl.localize.localisability import (
+    LookalikeModel,
+    anywhere_confidence,
+    arrival_confidence,
+    simulate,
+)
 from roomba_dsl.localize.marks import stripe_log_likelihood
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.localize.sparse import SparseParams
@@ -119,6 +135,82 @@ def test_compile_warns_for_the_goal_and_the_unknown_start(
     assert main(["compile", "--strict", str(MISSIONS / "lookalike-dock-marked.mission")]) == 0
 
 
+def _hinted_marks(hint: str) -> dict[str, str]:
+    """``{"D": "2", "E": "4"}`` from a hint's "proposes: 2 stripes at D (...), 4 at E"."""
+    listed = hint.split("proposes: ", 1)[1].split(";", 1)[0]
+    return dict((c, n) for n, c in re.findall(r"(\d) (?:stripes? )?at (\w+)", listed))
+
+
+@pytest.mark.parametrize("with_mission", [False, True], ids=["stations", "mission"])
+def test_the_hint_quotes_the_marks_propose_marks_prints(
+    with_mission: bool, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mission = ["--mission", str(MISSIONS / "lookalike-dock.mission")] if with_mission else []
+    _, found = _validate_json(*mission, str(MAPS / "lookalike.yaml"), capsys=capsys)
+    assert main(["validate", *mission, "--propose-marks", str(MAPS / "lookalike.yaml")]) == 0
+    out = capsys.readouterr().out
+    proposed = dict(re.findall(r"^  (\w+): \{x: [-\d.]+, y: [-\d.]+, mark: (\d)\}$", out, re.M))
+    assert proposed and [d["code"] for d in found] == ["W501", "W502"][: 1 + with_mission]
+    for warning in found:
+        assert _hinted_marks(warning["hint"]) == proposed
+    command = "validate --mission MISSION --propose-marks" if with_mission else "validate --propose"
+    assert all(command in w["hint"] for w in found)
+
+
+def test_where_the_proposal_is_dear_the_hint_points_to_propose_marks() -> None:
+    the_map = load_map(str(MAPS / "lookalike.yaml"))
+    model = LookalikeModel.build(the_map, PROFILE)
+    needs = [Need("D", 0.95)]
+    with pytest.raises(OverBudget):
+        propose_marks(model, needs, PROFILE.marks, budget=model.size * 16 * 2)
+    (warning,) = lookalike_warnings(zip(needs, settle(model, needs), strict=True), {}, None)
+    assert warning.hint is not None and "stripes" in warning.hint
+    assert warning.hint.startswith("add a tape mark at D (`validate --propose-marks` says how many")
+
+
+_SPURS = [(length_m, back) for length_m in (0.6, 0.7, 0.8, 0.95, 1.1) for back in (0, 1, 4)]
+
+
+@pytest.mark.parametrize(
+    ("length_m", "back"),
+    [(m, b) for m, b in _SPURS if not b or PROFILE.marks.layout.room_m(b) <= m],
+)
+def test_the_counts_proposed_are_those_the_loader_accepts(length_m: float, back: int) -> None:
+    located, _ = load_yaml("two-spurs.yaml", (CASES / "two-spurs.yaml").read_bytes())
+    assert located is not None
+    document = dict(located.value)
+    crossroads = {name: dict(value) for name, value in document["crossroads"].items()}
+    crossroads["D"]["x"] = crossroads["B"]["x"] + length_m  # the spur d is length_m long
+    paths = dict(document["paths"])
+    if back:
+        paths["d"] = {**paths["d"], "marks": {"from": back}}  # before B, seen driving d2
+    the_map = map_from_document({**document, "crossroads": crossroads, "paths": paths})
+    offered = _counts_with_room(LookalikeModel.build(the_map, PROFILE), "D", PROFILE.marks)
+    accepted = []
+    for stripes in range(1, PROFILE.marks.max_stripes + 1):
+        crossroads["D"]["mark"] = stripes
+        try:
+            map_from_document({**document, "crossroads": crossroads, "paths": paths})
+        except MapError as exc:
+            assert {d.code for d in exc.diagnostics} <= {"M217", "M218"}
+        else:
+            accepted.append(stripes)
+    assert offered == accepted
+
+
+def test_put_down_anywhere_on_a_grid_takes_marks_at_many_crossroads() -> None:
+    the_map = map_from_document(generate_grid(12, 12, seed=1))
+    model = LookalikeModel.build(the_map, PROFILE)
+    need = Need(None, 0.8)
+    share = marked_share(model, need, PROFILE.marks)
+    assert share.met and need.met(share.confidence)
+    tried = [math.ceil(s * 144) for s in SHARES]
+    assert share.crossroads == 144 and 0 < tried.index(share.marked) < len(SHARES) - 1
+    # The share before it (the same crossroads, fewer of them) is short.
+    fewer = marked_share(model, need, PROFILE.marks, shares=SHARES[: tried.index(share.marked)])
+    assert not fewer.met and fewer.marked < share.marked
+
+
 def test_a_mark_at_the_station_lifts_its_confidence() -> None:
     the_map = load_map(str(MAPS / "lookalike.yaml"))
     model = LookalikeModel.build(the_map, PROFILE)
@@ -129,6 +221,48 @@ def test_a_mark_at_the_station_lifts_its_confidence() -> None:
     assert [m.crossroad for m in proposal.marks] == ["D"] and proposal.complete
     (after,) = proposal.after
     assert after.mean >= 0.95
+
+
+def test_an_arrival_comes_out_the_same_in_any_batch() -> None:
+    model = LookalikeModel.build(load_map(str(MAPS / "lookalike.yaml")), PROFILE)
+    (whole,) = simulate(model, [("D", range(16))])
+    first, other, rest = simulate(model, [("D", range(3)), (None, range(5)), ("D", range(3, 16))])
+    joined = first.joined(rest)
+    np.testing.assert_array_equal(joined.p_at, whole.p_at)
+    np.testing.assert_array_equal(joined.other, whole.other)
+    assert joined.confidence(model) == arrival_confidence(model, "D")
+    (anywhere,) = simulate(model, [(None, range(64))])
+    np.testing.assert_array_equal(anywhere.p_at[:5], other.p_at)
+    assert anywhere.confidence(model) == anywhere_confidence(model)
+
+
+def _settle_cases() -> list[tuple[Map, list[Need]]]:
+    lookalike = load_map(str(MAPS / "lookalike.yaml"))
+    grid = _marked_grid()
+    picked = sorted(grid.crossroads)[::9]
+    return [
+        (lookalike, [Need(c, 0.95) for c in lookalike.crossroads] + [Need(None, 0.8)]),
+        (load_map(str(MAPS / "lookalike-marked.yaml")), [Need("D", 0.95), Need(None, 0.8)]),
+        (grid, [Need(c, t) for c in picked for t in (0.3, 0.95)] + [Need(None, 0.8)]),
+    ]
+
+
+@pytest.mark.parametrize("case", range(3))
+def test_settling_early_decides_each_need_as_all_its_arrivals_do(case: int) -> None:
+    the_map, needs = _settle_cases()[case]
+    model = LookalikeModel.build(the_map, PROFILE)
+    settled = settle(model, needs)
+    full = [need.evaluate(model, 4, 16) for need in needs]
+    for need, early, every in zip(needs, settled, full, strict=True):
+        assert need.met(early) == need.met(every)
+        if early.stopped_early:
+            assert not need.met(every) and len(early.p_at) < len(every.p_at)
+            assert early.p_at == every.p_at[: len(early.p_at)]
+        else:
+            assert early == every
+    # Not vacuous: the bare map stops early, the marked one does not, the grid both.
+    stopped = {r.stopped_early for r in settled}
+    assert stopped == [{True}, {False}, {True, False}][case]
 
 
 def test_crossroad_spans_match_the_exact_located_pass() -> None:

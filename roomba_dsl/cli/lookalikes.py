@@ -12,8 +12,16 @@ from dataclasses import replace
 
 from roomba_dsl.errors import Diagnostic, Severity, Span
 from roomba_dsl.execute.pilot import PilotConfig
-from roomba_dsl.localize.lint import Need, lookalike_warnings, proposal_yaml, propose_marks
-from roomba_dsl.localize.localisability import DEPTH, SAMPLES, LookalikeModel
+from roomba_dsl.localize.lint import (
+    Need,
+    OverBudget,
+    Proposal,
+    lookalike_warnings,
+    proposal_yaml,
+    propose_marks,
+    settle,
+)
+from roomba_dsl.localize.localisability import LookalikeModel
 from roomba_dsl.localize.profile import RobotProfile
 from roomba_dsl.map.locate import crossroad_spans
 from roomba_dsl.map.model import Map
@@ -49,6 +57,12 @@ def mission_span(plan: Plan) -> Span | None:
     return None
 
 
+HINT_BUDGET = 1_000_000
+"""The most work (states filtered times arrivals simulated) the warnings' hints spend
+on working out the marks they quote: a map of hundreds of paths is cheap; above it
+the hints point to ``--propose-marks``, which always works them out."""
+
+
 def lookalike_diagnostics(
     file: str,
     data: bytes,
@@ -59,19 +73,62 @@ def lookalike_diagnostics(
     strict: bool = False,
     anywhere_span: Span | None = None,
 ) -> list[Diagnostic]:
-    """W501 (W502) for each need the map may not meet, at its crossroad's line in the
-    map file ``file`` (whose bytes are ``data``); errors when ``strict``."""
+    """W501 (W502) for each need of a mission the map may not meet (`compile`), at its
+    crossroad's line in the map file ``file`` (whose bytes are ``data``); errors when
+    ``strict``."""
+    found, _ = check_lookalikes(
+        file,
+        data,
+        the_map,
+        profile,
+        needs,
+        strict=strict,
+        anywhere_span=anywhere_span,
+        mission=True,
+    )
+    return found
+
+
+def check_lookalikes(
+    file: str,
+    data: bytes,
+    the_map: Map,
+    profile: RobotProfile,
+    needs: Sequence[Need],
+    *,
+    strict: bool = False,
+    anywhere_span: Span | None = None,
+    propose: bool = False,
+    mission: bool = False,
+) -> tuple[list[Diagnostic], str | None]:
+    """The warnings for ``needs`` (a mission's, with ``mission``; else the stations'),
+    and with ``propose`` the marks as YAML to paste (``--propose-marks``): one
+    proposal, which the warnings' hints quote too."""
     if not needs:
-        return []
+        return [], (proposal_yaml(Proposal((), (), (), True), {}) if propose else None)
     model = LookalikeModel.build(the_map, profile)
-    results = [(need, need.evaluate(model, DEPTH, SAMPLES)) for need in needs]
+    results = settle(model, needs)
+    proposal = None
+    if propose:
+        proposal = propose_marks(model, needs, profile.marks)
+    elif not all(need.met(r) for need, r in zip(needs, results, strict=True)):
+        try:
+            proposal = propose_marks(model, needs, profile.marks, budget=HINT_BUDGET)
+        except OverBudget:
+            proposal = None
     named = [n.crossroad for n in needs if n.crossroad is not None]
     spans = crossroad_spans(file, data, named)
     stations = {crossroad: name for name, crossroad in the_map.stations.items()}
     found = lookalike_warnings(
-        results, spans, the_map.arrival_mark, stations=stations, anywhere_span=anywhere_span
+        zip(needs, results, strict=True),
+        spans,
+        proposal,
+        stations=stations,
+        anywhere_span=anywhere_span,
+        command=f"validate {'--mission MISSION ' if mission else ''}--propose-marks",
     )
-    return strictly(found) if strict else found
+    text = None if not propose or proposal is None else _proposal_text(the_map, needs, proposal)
+    return (strictly(found) if strict else found), text
 
 
 def strictly(diagnostics: Iterable[Diagnostic]) -> list[Diagnostic]:
@@ -79,10 +136,8 @@ def strictly(diagnostics: Iterable[Diagnostic]) -> list[Diagnostic]:
     return [replace(d, severity=Severity.ERROR) for d in diagnostics]
 
 
-def proposed_marks_text(the_map: Map, profile: RobotProfile, needs: Sequence[Need]) -> str:
+def _proposal_text(the_map: Map, needs: Sequence[Need], proposal: Proposal) -> str:
     """`--propose-marks`: the marks as YAML to paste into the map, with what they give."""
-    model = LookalikeModel.build(the_map, profile)
-    proposal = propose_marks(model, needs, profile.marks)
     positions = {name: c.position for name, c in the_map.crossroads.items()}
     text = proposal_yaml(proposal, positions)
     for need, before, after in zip(needs, proposal.before, proposal.after, strict=True):
@@ -91,5 +146,14 @@ def proposed_marks_text(the_map: Map, profile: RobotProfile, needs: Sequence[Nee
         text += (
             f"# p(at {where}) on arrival: {before.mean:.2f} -> {after.mean:.2f}, one in ten "
             f"{before.low:.2f} -> {after.low:.2f}{short}\n"
+        )
+    share = proposal.anywhere
+    if share is not None:
+        text += (
+            f"# put down anywhere, it would take marks at about {share.marked} of the "
+            f"{share.crossroads} crossroads: marked at random, p {share.confidence.mean:.2f}, "
+            f"one in ten {share.confidence.low:.2f}"
+            + ("" if share.met else ", still short")
+            + "; or start the mission with `start on`\n"
         )
     return text

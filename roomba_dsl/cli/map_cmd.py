@@ -126,10 +126,9 @@ def _validate_one(file: str, args: argparse.Namespace) -> tuple[list[Diagnostic]
         return list(exc.diagnostics), None
     # numpy, the filter and the mission compiler only once there is a map to check.
     from roomba_dsl.cli.lookalikes import (
-        lookalike_diagnostics,
+        check_lookalikes,
         mission_needs,
         mission_span,
-        proposed_marks_text,
         station_needs,
     )
 
@@ -139,12 +138,18 @@ def _validate_one(file: str, args: argparse.Namespace) -> tuple[list[Diagnostic]
 
         plan = compile_mission_file(args.mission, file).plan
         needs, span = mission_needs(plan), mission_span(plan)
-    lookalikes = lookalike_diagnostics(
-        file, data, the_map, profile, needs, strict=args.strict, anywhere_span=span
+    lookalikes, proposal = check_lookalikes(
+        file,
+        data,
+        the_map,
+        profile,
+        needs,
+        strict=args.strict,
+        anywhere_span=span,
+        propose=args.propose_marks,
+        mission=bool(args.mission),
     )
-    diags = [*warnings, *lookalikes]
-    proposal = proposed_marks_text(the_map, profile, needs) if args.propose_marks else None
-    return diags, proposal
+    return [*warnings, *lookalikes], proposal
 
 
 _SCHEMAS = {

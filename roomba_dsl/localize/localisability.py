@@ -36,6 +36,7 @@ difference of millimetres. The log-likelihood ratio is floored as the filter flo
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
@@ -264,6 +265,13 @@ class Confidence:
     """One per simulated arrival."""
     lookalike: Lookalike | None
     """The place most often holding the most belief elsewhere (None: nowhere does)."""
+    planned: int = 0
+    """The arrivals the check set out to simulate: more than ``p_at`` holds where it
+    stopped once the rest could not lift the figures to the threshold asked."""
+
+    @property
+    def stopped_early(self) -> bool:
+        return self.planned > len(self.p_at)
 
     @property
     def mean(self) -> float:
@@ -293,12 +301,8 @@ def arrival_confidence(
     Raises:
         KeyError: ``crossroad`` is no crossroad of the map.
     """
-    target = model.crossroads.index(crossroad)
-    arriving = [dp.name for dp in model.the_map.arriving(crossroad)]
-    rng = np.random.default_rng([seed, target])
-    last = [arriving[k % len(arriving)] for k in range(samples)]
-    p_at, lookalike = _arrivals(model, last, depth, rng)
-    return Confidence(crossroad, p_at, lookalike)
+    (found,) = simulate(model, [(crossroad, range(samples))], depth=depth, seed=seed)
+    return found.confidence(model)
 
 
 ANYWHERE_SAMPLES = 64
@@ -315,39 +319,141 @@ def anywhere_confidence(
     """Simulate ``samples`` arrivals on directed paths drawn uniformly over the map: how
     sure a robot put down anywhere is of where it is after ``depth + 1`` segments (what
     a ``start unknown`` mission must be before it can head for its goal)."""
-    rng = np.random.default_rng([seed, len(model.crossroads)])
-    drawn = rng.integers(model.size, size=samples)
-    p_at, lookalike = _arrivals(model, [model.names[i] for i in drawn.tolist()], depth, rng)
-    return Confidence(None, p_at, lookalike)
+    (found,) = simulate(model, [(None, range(samples))], depth=depth, seed=seed)
+    return found.confidence(model)
 
 
-def _arrivals(
-    model: LookalikeModel, last: Sequence[str], depth: int, rng: np.random.Generator
-) -> tuple[tuple[float, ...], Lookalike | None]:
-    """p(at the true crossroad) after a history ending with each of ``last``, and the
-    lookalike most often the likeliest elsewhere when the arrival is not sure."""
-    the_map, index = model.the_map, model.index
-    histories = [_history(the_map, name, depth, rng) for name in last]
-    states = np.array([[index[name] for name in h] for h in histories], dtype=np.intp)
-    p = _filter(model, states, rng)
+@dataclass(frozen=True, eq=False)
+class Arrivals:
+    """Simulated arrivals at ``crossroad`` (None: on paths drawn over the whole map), in
+    the order of their sample numbers."""
+
+    crossroad: str | None
+    last: IntArray
+    """(K,) the state each arrival came in on."""
+    p_at: FloatArray
+    """(K,) p(at the crossroad it reached)."""
+    other: IntArray
+    """(K,) the state holding the most belief elsewhere where the arrival is not sure,
+    else -1."""
+
+    @property
+    def count(self) -> int:
+        return int(self.p_at.shape[0])
+
+    def joined(self, more: Arrivals) -> Arrivals:
+        """These arrivals and ``more`` (the next sample numbers)."""
+        return Arrivals(
+            self.crossroad,
+            np.concatenate([self.last, more.last]),
+            np.concatenate([self.p_at, more.p_at]),
+            np.concatenate([self.other, more.other]),
+        )
+
+    def confidence(self, model: LookalikeModel, planned: int = 0) -> Confidence:
+        """The distribution of p(at the crossroad) over these arrivals, and the
+        lookalike most often the likeliest elsewhere when an arrival is not sure
+        (``planned``: the arrivals the check set out to simulate)."""
+        unsure = np.flatnonzero(self.other >= 0).tolist()
+        counted = Counter((int(self.last[k]), int(self.other[k])) for k in unsure)
+        lookalike = None
+        if counted:
+            (path, other), _ = counted.most_common(1)[0]
+            lookalike = Lookalike(
+                model.names[path],
+                model.crossroads[int(model.destination[path])],
+                model.names[other],
+                model.crossroads[int(model.destination[other])],
+            )
+        return Confidence(
+            self.crossroad, tuple(self.p_at.tolist()), lookalike, max(planned, self.count)
+        )
+
+
+CHUNK_CELLS = 1 << 20
+"""Beliefs filtered at once: rows times states (8 MB a row block of float64)."""
+
+
+def simulate(
+    model: LookalikeModel,
+    requests: Sequence[tuple[str | None, range]],
+    *,
+    depth: int = DEPTH,
+    seed: int = 0,
+) -> list[Arrivals]:
+    """The arrivals numbered ``range`` at each requested crossroad (None: anywhere),
+    filtered in one batch.
+
+    Each arrival draws from its own generator, seeded by ``seed``, its place and its
+    number, so that an arrival comes out the same whichever batch it is filtered in:
+    the first samples of a place, then more of them, are the samples of one call.
+
+    Raises:
+        KeyError: a requested crossroad is no crossroad of the map.
+    """
+    drawn = [_draw(model, target, k, depth, seed) for target, ks in requests for k in ks]
+    if not drawn:
+        return [_no_arrivals(target) for target, _ in requests]
+    states = np.array([d[0] for d in drawn], dtype=np.intp)
+    codes = np.array([d[1] for d in drawn], dtype=np.intp).reshape(len(drawn), depth)
+    noise = np.array([d[2] for d in drawn], dtype=float).reshape(len(drawn), depth)
+    reads = np.array([d[3] for d in drawn], dtype=float)
+    rows = max(1, CHUNK_CELLS // model.size)
+    p_at = np.empty(len(drawn))
+    other = np.empty(len(drawn), dtype=np.intp)
+    for at in range(0, len(drawn), rows):
+        block = slice(at, at + rows)
+        p_at[block], other[block] = _outcome(
+            model,
+            states[block],
+            _filter(model, states[block], codes[block], noise[block], reads[block]),
+        )
+    out, at = [], 0
+    for target, ks in requests:
+        part = slice(at, at + len(ks))
+        out.append(Arrivals(target, states[part, -1], p_at[part], other[part]))
+        at += len(ks)
+    return out
+
+
+def _no_arrivals(target: str | None) -> Arrivals:
+    empty = np.empty(0, dtype=np.intp)
+    return Arrivals(target, empty, np.empty(0), empty)
+
+
+def _draw(
+    model: LookalikeModel, target: str | None, k: int, depth: int, seed: int
+) -> tuple[list[int], list[int], FloatArray, FloatArray]:
+    """Arrival ``k`` at ``target``: its history's states, the action code of each turn,
+    the rotation noise at each turn and the uniform draw of each stripe reading."""
+    the_map = model.the_map
+    place = len(model.crossroads) if target is None else model.crossroads.index(target)
+    rng = np.random.default_rng([seed, place, k])
+    if target is None:
+        last = model.names[int(rng.integers(model.size))]
+    else:
+        arriving = the_map.arriving(target)
+        last = arriving[k % len(arriving)].name
+    history = _history(the_map, last, depth, rng)
+    codes = []
+    for came, went in itertools.pairwise(history):
+        turn = the_map.turn(came, went)
+        assert turn is not None  # a history follows the map's ways
+        codes.append(_ACTION_CODE[Action.for_turn(turn)])
+    noise = _rotation_noise(model, rng, depth)
+    return [model.index[name] for name in history], codes, noise, rng.random(depth + 1)
+
+
+def _outcome(model: LookalikeModel, states: IntArray, p: FloatArray) -> tuple[FloatArray, IntArray]:
+    """Each row's p(at the crossroad its truth reached) and the state holding the most
+    belief elsewhere where that is not sure (-1 where it is)."""
     at = model.destination[None, :] == model.destination[states[:, -1]][:, None]
     p_at = np.add.reduce(np.where(at, p, 0.0), axis=1)
     elsewhere = np.where(at, -1.0, p)
     best = np.argmax(elsewhere, axis=1)
-    rows = np.arange(len(last))
+    rows = np.arange(states.shape[0])
     unsure = (elsewhere[rows, best] > 0.01 * (1.0 - p_at)) & (p_at < 0.999)
-    counted = Counter((last[k], int(best[k])) for k in np.flatnonzero(unsure).tolist())
-    lookalike = None
-    if counted:
-        (path, other), _ = counted.most_common(1)[0]
-        name = model.names[other]
-        lookalike = Lookalike(
-            path,
-            the_map.directed_paths[path].destination,
-            name,
-            the_map.directed_paths[name].destination,
-        )
-    return tuple(float(v) for v in p_at), lookalike
+    return p_at, np.where(unsure, best, -1)
 
 
 def _history(the_map: Map, last: str, depth: int, rng: np.random.Generator) -> list[str]:
@@ -364,34 +470,33 @@ def _history(the_map: Map, last: str, depth: int, rng: np.random.Generator) -> l
     return out
 
 
-def _filter(model: LookalikeModel, states: IntArray, rng: np.random.Generator) -> FloatArray:
-    """``(B, N)`` beliefs after each row's history of true states, from uniform."""
+def _filter(
+    model: LookalikeModel,
+    states: IntArray,
+    codes: IntArray,
+    noise: FloatArray,
+    reads: FloatArray,
+) -> FloatArray:
+    """``(B, N)`` beliefs after each row's history of true states, from uniform; the
+    actions meant, the rotation noise and the stripe draws are the rows' own."""
     count, steps = states.shape
     n = model.size
-    belief = _correct(model, np.full((count, n), 1.0 / n), states[:, 0], rng)
+    belief = _correct(model, np.full((count, n), 1.0 / n), states[:, 0], reads[:, 0])
     for step in range(1, steps):
-        belief = _predict(model, belief, states[:, step - 1], states[:, step], rng)
-        belief = _correct(model, belief, states[:, step], rng)
+        measured = model.depart_rad[states[:, step]] - model.arrive_rad[states[:, step - 1]]
+        measured = measured + noise[:, step - 1]
+        belief = _predict(model, belief, codes[:, step - 1], measured)
+        belief = _correct(model, belief, states[:, step], reads[:, step])
     return belief
 
 
 def _predict(
-    model: LookalikeModel,
-    belief: FloatArray,
-    came: IntArray,
-    went: IntArray,
-    rng: np.random.Generator,
+    model: LookalikeModel, belief: FloatArray, codes: IntArray, measured: FloatArray
 ) -> FloatArray:
     """Eq. 7 with the kidnap mixture and turn evidence, carried from where the belief
-    holds mass: each row's action is the one meant for the turn its truth made."""
+    holds mass: each row's action (``codes``) is the one meant for the turn its truth
+    made, and ``measured`` the rotation its robot measured there."""
     count, n = belief.shape
-    the_map = model.the_map
-    codes = np.empty(count, dtype=np.intp)
-    for k in range(count):
-        turn = the_map.turn(model.names[int(came[k])], model.names[int(went[k])])
-        assert turn is not None  # a history follows the map's ways
-        codes[k] = _ACTION_CODE[Action.for_turn(turn)]
-    measured = model.depart_rad[went] - model.arrive_rad[came] + _rotation_noise(model, rng, count)
     flat_belief = belief.reshape(-1)
     carried_at = np.flatnonzero(flat_belief > CARRY_FRACTION / n)  # row * n + state
     rows, sources = np.divmod(carried_at, n)
@@ -426,7 +531,7 @@ def _rotation_noise(model: LookalikeModel, rng: np.random.Generator, count: int)
 
 
 def _correct(
-    model: LookalikeModel, belief: FloatArray, true: IntArray, rng: np.random.Generator
+    model: LookalikeModel, belief: FloatArray, true: IntArray, draws: FloatArray
 ) -> FloatArray:
     """Eq. 8-9: each row times the likelihood of a drive of its true state."""
     # Per shape first (a grid has a few hundred), then gathered to the states.
@@ -435,7 +540,7 @@ def _correct(
     if model.marks.any():  # else every state reads alike: no evidence
         read = np.exp(sensing.log_table[:, model.marks[true]])  # (M + 1, B)
         cumulative = np.cumsum(read / np.add.reduce(read, axis=0), axis=0)
-        drawn = np.add.reduce(cumulative < rng.random(true.shape[0]), axis=0)
+        drawn = np.add.reduce(cumulative < draws, axis=0)
         observed = np.minimum(drawn, sensing.max_stripes)
         posterior *= np.exp(sensing.log_table[observed]).take(model.marks, axis=1)
     posterior *= belief
