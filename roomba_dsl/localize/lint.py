@@ -183,7 +183,7 @@ class Need:
         return below >= math.ceil(0.1 * (planned - 1)) + 1
 
 
-ROUNDS = (0.125, 0.375, 1.0)
+ROUNDS = (0.0625, 0.125, 0.375, 1.0)
 """The share of a need's arrivals simulated by each round of :func:`settle`."""
 
 

@@ -192,8 +192,8 @@ def _nominal_rotations(
     nominal = np.round((nominal + math.pi) % (2 * math.pi) - math.pi, 9)
     values, where = np.unique(nominal, return_inverse=True)
     ids = where.reshape(nominal.shape).astype(np.intp)
-    if same:
-        ids = np.broadcast_to(ids, dst.shape)
+    if same:  # laid out in full: a prediction gathers rows of it by (action, state)
+        ids = np.ascontiguousarray(np.broadcast_to(ids, dst.shape))
     return values, ids
 
 
