@@ -36,7 +36,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +45,7 @@ import numpy as np
 from roomba_dsl.cli.lookalikes import mission_needs
 from roomba_dsl.contract import Segment, SegmentEnd
 from roomba_dsl.execute.dryrun import DryRun
+from roomba_dsl.execute.pilot import PilotConfig
 from roomba_dsl.localize.lint import (
     Need,
     ProposedMark,
@@ -76,6 +77,8 @@ class Scenario:
     """The map as values, to lay the proposed marks into."""
     mission: str
     """The mission's text (without its map line)."""
+    config: PilotConfig = field(default_factory=PilotConfig)
+    """The pilot's settings for the closed loop."""
 
 
 def lookalike_scenario(_seed: int) -> Scenario:
@@ -95,12 +98,19 @@ def grid_scenario(seed: int) -> Scenario:
     return Scenario(f"grid 30x30 seed {seed}", document, f"start on e0_0h2\n{STATIONS}")
 
 
+UNKNOWN_BUDGET = 500
+"""Crossroads the pilot may take from an unknown start: its own budget for `start
+unknown` (the planned crossroads, none before it knows where it is, times 3, plus
+slack and 20 to localize) is about 30 on any map, where the route to the grid's four
+stations is about 210."""
+
+
 def unknown_scenario(seed: int) -> Scenario:
     """The grid put down anywhere: what the greedy gives, and marks at a share of it."""
     document = generate_grid(30, 30, seed=seed)
-    return Scenario(
-        f"grid 30x30 seed {seed}, start unknown", document, f"start unknown\n{STATIONS}"
-    )
+    mission = f"start unknown\n{STATIONS}"
+    config = PilotConfig(localize_budget=UNKNOWN_BUDGET)
+    return Scenario(f"grid 30x30 seed {seed}, start unknown", document, mission, config)
 
 
 def with_marks(document: dict[str, Any], marks: Sequence[ProposedMark]) -> dict[str, Any]:
@@ -217,13 +227,20 @@ def report(scenario: Scenario, trials: int, measure: int) -> bool:
         maps.append((f"{len(share.laid)} more marks", map_from_document(laid)))
     ok = bool(warnings)
     for label, the_map in maps:
-        dry = DryRun.prepare(compile_mission(scenario.mission, the_map), the_map, PROFILE)
+        plan = compile_mission(scenario.mission, the_map)
+        dry = DryRun.prepare(plan, the_map, PROFILE, config=scenario.config)
         summary, _ = dry.trials(trials, 0)
         wrong = summary.outcomes.get("wrong_place", 0)
         print(
             f"  {label:15s} {summary.trials} trials: success {summary.success_rate:.1%} "
             f"(95% CI {summary.ci95[0]:.1%}..{summary.ci95[1]:.1%}), wrong_place {wrong}, "
-            f"mean crossroads {summary.mean_crossroads:.1f}, outcomes {summary.outcomes}"
+            f"mean crossroads {summary.mean_crossroads:.1f}"
+            + (
+                f" ({summary.localize_steps_per_trial:.1f} to localize)"
+                if plan.localize_first
+                else ""
+            )
+            + f", outcomes {summary.outcomes}"
         )
         if label == "with the marks" and proposal.complete:
             ok = ok and summary.success_rate >= 0.995 and wrong == 0
