@@ -155,6 +155,11 @@ def test_the_hint_quotes_the_marks_propose_marks_prints(
         assert _hinted_marks(warning["hint"]) == proposed
     command = "validate --mission MISSION --propose-marks" if with_mission else "validate --propose"
     assert all(command in w["hint"] for w in found)
+    if with_mission:  # compile quotes the proposal `validate --mission` prints
+        assert main(["compile", "--json", str(MISSIONS / "lookalike-dock.mission")]) == 0
+        compiled = json.loads(capsys.readouterr().out)
+        hints = [d["hint"] for d in compiled["warnings"] if d["code"].startswith("W5")]
+        assert len(hints) == 2 and all(_hinted_marks(h) == proposed for h in hints)
 
 
 def test_where_the_proposal_is_dear_the_hint_points_to_propose_marks() -> None:
