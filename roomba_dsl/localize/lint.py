@@ -286,9 +286,12 @@ def propose_marks(
             arrivals).
 
     Raises:
-        OverBudget: the proposal would need more than ``budget``.
+        OverBudget: the proposal would need more than ``budget`` (at once where the
+            trials of one round would).
     """
     cost = model.size * sum(need.planned(samples) for need in needs)
+    if budget is not None and cost * (1 + params.max_stripes) > budget:
+        raise OverBudget(f"a round's trials cost more than {budget} states x arrivals")
     spent = 0
 
     def evaluate(trial: LookalikeModel) -> tuple[Confidence, ...]:
