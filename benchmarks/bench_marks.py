@@ -13,16 +13,25 @@ Scenarios: the issue's map (maps/lookalike.yaml: the dock D at the end of a 2.0 
 straight spur, a second 2.0 m straight spur elsewhere) with
 examples/missions/lookalike-dock.mission (``start unknown``, ``go to dock``); the
 generated 30x30 grid (``roomba-dsl map generate --grid 30x30``, seed 0, and
-``--seeds`` more) with a mission from ``e0_0h2`` to its four stations in turn.
+``--seeds`` more, ``--seed-trials`` each) with a mission from ``e0_0h2`` to its four
+stations in turn; and ``unknown30``: the same grid and stations from ``start unknown``,
+where the greedy stops short, with a third map beside the two: the greedy's marks and
+those :func:`~roomba_dsl.localize.lint.marked_share` lays on a share of the crossroads
+(the pilot's budget raised to ``UNKNOWN_BUDGET`` crossroads, and the crossroads it took
+to localize printed).
 
 Then the check's cost on the 100x100 grid: CPU seconds of loading the map (all
-``validate`` did before) and of the check (the model, the stations' simulated arrivals,
-the spans), medians of ``--runs``, and the whole command's wall and CPU time.
+``validate`` did before), of validate's check of its four stations (the model, the
+settled arrivals, the spans; the hints' proposal is over its budget there), and of
+compile's check of a 100-goal mission (as benchmarks/bench_compile.py writes it),
+medians of ``--runs``; and ``validate`` and ``compile --json`` end to end, wall and
+CPU.
 
 Targets (issue 13): >= 99.5 % success and 0 wrong_place with the marks, a warning (not
 silence) without them; the check under 1 s more for ``validate`` on the 100x100 grid.
 
     .venv/bin/python benchmarks/bench_marks.py [--trials 1000] [--measure 200] [--runs 5]
+        [--seeds 2] [--from-seed 0] [--seed-trials N] [--scenario NAME]
 """
 
 from __future__ import annotations
@@ -372,8 +381,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trials", type=int, default=1000, help="dry-run trials per run")
     parser.add_argument("--measure", type=int, default=200, help="trials for the comparison")
     parser.add_argument("--seeds", type=int, default=2, help="more 30x30 grids (seeds 1..)")
+    parser.add_argument("--from-seed", type=int, default=0, help="the first 30x30 grid seed")
     parser.add_argument(
-        "--seed-trials", type=int, default=None, help="trials on those (default: --trials / 5)"
+        "--seed-trials", type=int, default=None, help="trials on those (default: --trials)"
     )
     parser.add_argument("--runs", type=int, default=3, help="runs of the speed figure")
     parser.add_argument(
@@ -388,9 +398,9 @@ def main(argv: list[str] | None = None) -> int:
         **{name: {name: make} for name, make in SCENARIOS.items()},
     }[args.scenario]
     for name, make in chosen.items():
-        seeds = range(1 + args.seeds) if name == "grid30" else range(1)
+        seeds = range(args.from_seed, 1 + args.seeds) if name == "grid30" else range(1)
         for seed in seeds:
-            more = args.seed_trials or max(1, args.trials // 5)
+            more = args.seed_trials or args.trials
             trials = args.trials if seed == 0 else more
             measure = args.measure if seed == 0 else args.measure // 4
             ok = report(make(seed), trials, measure) and ok
