@@ -56,9 +56,11 @@ from roomba_dsl.contract import Segment, SegmentEnd
 from roomba_dsl.execute.dryrun import DryRun
 from roomba_dsl.execute.pilot import PilotConfig
 from roomba_dsl.localize.lint import (
+    SHARES,
     Need,
     ProposedMark,
     lookalike_warnings,
+    marked_share,
     propose_marks,
     settle,
 )
@@ -232,6 +234,7 @@ def report(scenario: Scenario, trials: int, measure: int) -> bool:
             f"(random counts): p {share.confidence.mean:.2f}, one in ten "
             f"{share.confidence.low:.2f}{'' if share.met else ', still short'}"
         )
+        _share_curve(model, len(model.crossroads))
         laid = with_marks(scenario.document, [*proposal.marks, *share.laid])
         maps.append((f"{len(share.laid)} more marks", map_from_document(laid)))
     ok = bool(warnings)
@@ -255,6 +258,21 @@ def report(scenario: Scenario, trials: int, measure: int) -> bool:
             ok = ok and summary.success_rate >= 0.995 and wrong == 0
         _compare(dry, needs, measure)
     return ok
+
+
+def _share_curve(model: LookalikeModel, crossroads: int) -> None:
+    """Put down anywhere, with marks at each share ``marked_share`` tries (of the map
+    without the greedy's marks; a need never met, so that it goes through them all)."""
+    never = Need(None, 2.0)
+    for k in range(1, len(SHARES) + 1):
+        share_s, found = cpu_s(
+            lambda k=k: marked_share(model, never, PROFILE.marks, shares=SHARES[:k])
+        )
+        print(
+            f"    marks at {found.marked} of {crossroads} ({len(found.laid)} with room): p "
+            f"{found.confidence.mean:.2f}, one in ten {found.confidence.low:.2f} "
+            f"({share_s:.2f} s CPU)"
+        )
 
 
 def _check(the_map: Map, needs: Sequence[Need]) -> tuple[LookalikeModel, tuple[Confidence, ...]]:
