@@ -146,10 +146,9 @@ def _validate_one(
         return list(exc.diagnostics), None, None
     # numpy, the filter and the mission compiler only once there is a map to check.
     from roomba_dsl.cli.lookalikes import (
-        lookalike_diagnostics,
+        check_lookalikes,
         mission_needs,
         mission_span,
-        proposed_marks_text,
         station_needs,
         strictly,
     )
@@ -160,11 +159,18 @@ def _validate_one(
 
         plan = compile_mission_file(args.mission, file).plan
         needs, span = mission_needs(plan), mission_span(plan)
-    lookalikes = lookalike_diagnostics(
-        file, data, the_map, profile, needs, strict=args.strict, anywhere_span=span
+    lookalikes, proposal = check_lookalikes(
+        file,
+        data,
+        the_map,
+        profile,
+        needs,
+        strict=args.strict,
+        anywhere_span=span,
+        propose=args.propose_marks,
+        mission=bool(args.mission),
     )
     diags = [*warnings, *lookalikes]
-    proposal = proposed_marks_text(the_map, profile, needs) if args.propose_marks else None
     listing = None
     if args.lookalikes:
         from roomba_dsl.cli.lookalike_list import lookalike_listing

@@ -35,17 +35,19 @@ def station_warnings(the_map: Map, text: str, file: str) -> tuple[Diagnostic, ..
     line in ``text`` (the map file ``file`` as the editor has it)."""
     # numpy and the filter: only once a map with stations is open.
     from roomba_dsl.execute.pilot import PilotConfig
-    from roomba_dsl.localize.lint import Need, lookalike_warnings
-    from roomba_dsl.localize.localisability import DEPTH, SAMPLES, LookalikeModel
+    from roomba_dsl.localize.lint import Need, warn
+    from roomba_dsl.localize.localisability import LookalikeModel
     from roomba_dsl.map.locate import crossroad_spans
 
-    model = LookalikeModel.build(the_map, _profile())
+    profile = _profile()
+    model = LookalikeModel.build(the_map, profile)
     arrive = PilotConfig().arrive_confidence
-    needs = [Need(c, arrive) for c in dict.fromkeys(the_map.stations.values())]
-    results = [(need, need.evaluate(model, DEPTH, SAMPLES)) for need in needs]
-    spans = crossroad_spans(file, text.encode("utf-8"), [c for c in the_map.stations.values()])
+    crossroads = list(dict.fromkeys(the_map.stations.values()))
+    needs = [Need(c, arrive) for c in crossroads]
+    spans = crossroad_spans(file, text.encode("utf-8"), crossroads)
     names = {crossroad: name for name, crossroad in the_map.stations.items()}
-    return tuple(lookalike_warnings(results, spans, the_map.arrival_mark, stations=names))
+    found, _ = warn(model, needs, profile.marks, spans, stations=names)
+    return tuple(found)
 
 
 @cache
