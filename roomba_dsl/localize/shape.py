@@ -417,9 +417,10 @@ def resampled_costs(
     costs: FloatArray
     if count >= shapes:  # many segments, few shapes: one shape against all segments at once
         costs = np.empty((count, shapes))
+        work = (np.empty(zx.shape), np.empty(zx.shape), np.empty(zx.shape))
         for u in range(shapes):
             costs[:, u] = _residual_sums(
-                bank.x[u], bank.y[u], c0[:, u : u + 1], c1[:, u : u + 1], zx, zy
+                bank.x[u], bank.y[u], c0[:, u : u + 1], c1[:, u : u + 1], zx, zy, work
             )
     else:  # one segment (or a few) against many shapes: all at once
         costs = _residual_sums(
@@ -446,15 +447,14 @@ def _residual_sums(
     same numbers bit for bit. ``work``: three arrays of the broadcast shape to compute
     in (None: new ones).
     """
-    if work is None:
-        shape = np.broadcast_shapes(rx.shape, c0.shape, zx.shape)
-        work = (np.empty(shape), np.empty(shape), np.empty(shape))
-    dx, dy, t = work
-    np.multiply(c0, zx, out=dx)
-    np.multiply(c1, zy, out=t)
+    # No work arrays: the first products allocate them (np.broadcast_shapes and three
+    # np.empty cost a small dense step some 8 us).
+    dx, dy, t = (None, None, None) if work is None else work
+    dx = np.multiply(c0, zx, out=dx)
+    t = np.multiply(c1, zy, out=t)
     dx -= t
     np.subtract(rx, dx, out=dx)
-    np.multiply(c0, zy, out=dy)
+    dy = np.multiply(c0, zy, out=dy)
     np.multiply(c1, zx, out=t)
     dy += t
     np.subtract(ry, dy, out=dy)
