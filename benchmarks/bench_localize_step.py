@@ -48,6 +48,20 @@ machine), `--grids 100 --repeats 7 --lockstep 256 2048`:
 The localized step is still above the 0.1 ms target (about 0.14 ms on a quiet machine,
 scaling main's 0.174 by the ratio): what is left is some 200 numpy calls on arrays of a
 few to a few hundred numbers, each about half a microsecond.
+
+Round 2: on the paper map round 1 had made the dense step slower (quiet: `update
+localized` 0.102 -> 0.135 ms). The cause was shape._residual_sums, which had begun to
+allocate its three work arrays itself (np.broadcast_shapes and three np.empty, some 8 us
+on a paper-sized step) when pair_costs' blocks had them to lend; without work arrays it
+lets its first products allocate again, and resampled_costs lends one set across its
+shapes. CPU us a call, median (range) of 3 runs of 5,000 calls, run interleaved
+(9f54009, round 1 164af7c, after; load 2.6): `update localized` 94.4 (92.5-96.1), 106.3
+(98.3-110.3), 96.2 (94.8-100.7); `step flat` 130.2 (129.6-132.9), 135.1 (134.6-143.9),
+131.5 (130.7-137.6). The paper-table3 lock step's filter (step_batch + best_sparse, 25
+recorded calls of 145 trials): 8.1 -> 7.8 us a trial (medians of two runs each, ranges
+7.9-8.6 and 7.7-9.0). On the 100x100 grid the sparse figures are unchanged (its sparse
+step measures with pair_costs, which lends its arrays as before) and a dense step saves
+the same few us of its 1.5 ms.
 """
 
 from __future__ import annotations
