@@ -207,6 +207,7 @@ def run_slots(
 
     for slot in range(slots):
         admit(slot)
+    turn = turns.draw
     while groups := table.by_kind():
         running, beliefs = _drive_and_filter(sim, table, groups)
         ended: list[tuple[int, RunResult]] = []
@@ -222,9 +223,9 @@ def run_slots(
             if sim.perfect_turns:
                 chosen = turns.perfect(trial.driving, decision.action)
             else:
-                chosen = turns.draw(trial.driving, decision.action, trial.rng)
-            trial.driving = chosen.depart_on.name
-            trial.course = course(trial.driving)
+                chosen = turn(trial.driving, decision.action, trial.rng)
+            driving = trial.driving = chosen.depart_on.name
+            trial.course = courses.get(driving) or course(driving)
         if ended:
             emit(ended)
 
@@ -284,25 +285,31 @@ def _drive_and_filter(
     rotations: list[FloatArray] = []
     stripes: list[int | None] | None = [] if sim.the_map.arrival_marks else None
     marks = sim.profile.marks
+    noise, seated = sim.noise, []
     for members, ragged in _batches(groups):
         driven = [trial.course for trial in members]
         if ragged:
             draws, stacked = NoiseDraws.ragged(driven), Course.ragged(driven)
         else:
             draws, stacked = NoiseDraws.empty(driven[0], len(members)), Course.stack(driven)
-        for row, (trial, course) in enumerate(zip(members, driven, strict=True)):
-            draw_noise(draws, row, course, trial.rng, sim.noise)
-            if stripes is not None:  # the mark is read after the noise, as TopologicalRobot
+        if stripes is None:
+            for row, trial in enumerate(members):
+                draw_noise(draws, row, trial.course, trial.rng, noise)
+        else:
+            for row, trial in enumerate(members):
+                draw_noise(draws, row, trial.course, trial.rng, noise)
+                # The mark is read after the noise, as TopologicalRobot reads it.
                 stripes.append(
                     read_stripes(sim.the_map.arrival_mark(trial.driving), marks, trial.rng)
                 )
         at = np.array([trial.slot for trial in members])
+        seated.append(at)
         drives = drive_courses(stacked, table.tracks_at(at), draws, sim.profile, sim.noise)
         table.move(at, drives.tracks)
         rotations.append(_rotations(table, at, drives))
         parts.append(Resampled.of(drives.x_m, drives.y_m, localizer.bank.points))
         running.extend(members)
-    rows = np.array([trial.slot for trial in running])
+    rows = np.concatenate(seated)
     actions = [trial.trip.last_action for trial in running]
     estimates = localizer.step_batch(
         table.beliefs_at(rows),

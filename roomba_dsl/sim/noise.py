@@ -143,9 +143,10 @@ class Course:
     """(2, 1) what the encoders count per metre a wheel really rolls, right then left
     (the model's wheel-diameter ratio and floor scale)."""
 
-    @property
+    @cached_property
     def noise_width(self) -> int:
-        """How many standard normals a drive of it draws (:class:`NoiseDraws`)."""
+        """How many standard normals a drive of it draws (:class:`NoiseDraws`). Kept: every
+        trial asks it at every crossroad."""
         return int(2 * self.ds.shape[0] + self.rot_at.shape[0] + 1)
 
     @cached_property
