@@ -16,6 +16,8 @@ Issue 14's target is 3 s for the closed loop on this 2-core machine. Measured (l
 average 2-3, medians of 3): closed loop 4.92 s on two workers (9.62 s CPU), 9.64 s in
 one process; open loop 3.80 s and 5.87 s; the whole command 5.77 s closed, 4.07 s open.
 Before issue 14's changes (quiet machine): 5.10 s (10.07 s CPU), 9.59 s; 3.53 s, 6.03 s.
+At a load average of 4.4: 10.51 s CPU on two workers (16.9 s wall), 9.94 s CPU in
+one process; open loop 5.99 s and 5.57 s CPU.
 
     python benchmarks/bench_dryrun_speed.py [--trials 10000] [--repeats 3] [--cli]
 """
