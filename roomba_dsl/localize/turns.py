@@ -224,25 +224,43 @@ def _mean(
     """The window's mean from the ``overlap`` and ``weights`` of steps ``first`` on of
     rows ``width`` steps long (the other steps: none of the window)."""
     count = overlap.shape[0]
-    sums = []
-    for part in (overlap, weights):
-        if first or part.shape[1] != width:
-            full = np.zeros((count, width))
-            full[:, first : first + part.shape[1]] = part
-            part = full
-        if steps is None:
+    if steps is None:
+        sums = []
+        for part in (overlap, weights):
+            if first or part.shape[1] != width:
+                full = np.zeros((count, width))
+                full[:, first : first + part.shape[1]] = part
+                part = full
             sums.append(np.add.reduce(part, axis=1))
-            continue
-        total = np.empty(count)
-        for n in np.unique(steps).tolist():
-            rows = np.flatnonzero(steps == n)
-            total[rows] = np.add.reduce(np.ascontiguousarray(part[rows, :n]), axis=1)
-        sums.append(total)
-    covered, weighted = sums
+        covered, weighted = sums
+    else:
+        covered, weighted = _row_sums(overlap, weights, steps, first, width)
     near, far = window_m
     enough = covered >= MIN_COVER * (far - near)
     out: FloatArray = np.where(enough, weighted / np.where(enough, covered, 1.0), np.nan)
     return out
+
+
+def _row_sums(
+    overlap: FloatArray,
+    weights: FloatArray,
+    steps: npt.NDArray[np.intp],
+    first: int,
+    width: int,
+) -> tuple[FloatArray, FloatArray]:
+    """Each row's sums of ``overlap`` and ``weights`` (steps ``first`` on, as
+    :func:`_mean` takes them) over its own ``steps``: rows of one length together, both
+    parts in one reduction (each row's sum is the one it has alone)."""
+    count = overlap.shape[0]
+    both = np.zeros((2, count, width))
+    both[0, :, first : first + overlap.shape[1]] = overlap
+    both[1, :, first : first + weights.shape[1]] = weights
+    totals = np.empty((2, count))
+    order = np.argsort(steps, kind="stable")
+    for rows in np.split(order, np.flatnonzero(np.diff(steps[order])) + 1):
+        n = int(steps[rows[0]])
+        totals[:, rows] = np.add.reduce(np.ascontiguousarray(both[:, rows, :n]), axis=2)
+    return totals[0], totals[1]
 
 
 def joined(end: FloatArray, start: FloatArray) -> bool:
