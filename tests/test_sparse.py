@@ -6,18 +6,25 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from roomba_dsl.localize.bayes import Localizer
+from roomba_dsl.localize.bayes import Localizer, exit_rows, transition_arrays
 from roomba_dsl.localize.profile import load_profile
 from roomba_dsl.localize.shape import Resampled
-from roomba_dsl.localize.sparse import SparseBelief, SparseBeliefs, SparseParams, settle
+from roomba_dsl.localize.sparse import (
+    SparseBelief,
+    SparseBeliefs,
+    SparseParams,
+    SparseTables,
+    settle,
+)
 from roomba_dsl.map.generate import generate_grid
-from roomba_dsl.map.load import map_from_document
+from roomba_dsl.map.load import load_map, map_from_document
 from roomba_dsl.map.model import Action, Map
 from roomba_dsl.sim.stripes import read_stripes
 from roomba_dsl.sim.synthetic import actions_for_route, drive_route, kidnap_track, random_walk
@@ -445,3 +452,26 @@ def test_sparse_runs_have_the_dense_runs_statistics() -> None:
         mean_d, half_d = _mean_ci(found["dense"][statistic])
         mean_s, _ = _mean_ci(found["sparse"][statistic])
         assert abs(mean_s - mean_d) < half_d, statistic
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted(Path("maps").glob("*.yaml")) + sorted(Path("tests/data/maps/lookalikes").glob("*.yaml")),
+    ids=lambda p: p.stem,
+)
+def test_forward_tables_from_the_exits_are_the_ones_from_the_reverse_tables(path: Path) -> None:
+    the_map = load_map(str(path))
+    _forward_tables_agree(the_map)
+
+
+def test_forward_tables_from_the_exits_agree_on_a_generated_grid() -> None:
+    _forward_tables_agree(_marked_grid(12, 9, 3, 20))
+
+
+def _forward_tables_agree(the_map: Map) -> None:
+    names = tuple(the_map.directed_paths)
+    reverse = SparseTables.build(*transition_arrays(the_map, names))
+    direct = SparseTables.from_exits(exit_rows(the_map, names), len(names))
+    for field in ("dst", "prob", "inflow_max"):
+        expected, got = getattr(reverse, field), getattr(direct, field)
+        assert got.dtype == expected.dtype and np.array_equal(got, expected), field

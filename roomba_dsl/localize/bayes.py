@@ -126,8 +126,42 @@ def transition_arrays(the_map: Map, names: tuple[str, ...]) -> tuple[IntArray, F
     return _transition_tables(the_map, names)
 
 
+ExitRows = list[tuple[IntArray, IntArray, FloatArray]]
+"""Per action (in :data:`ACTIONS` order) every possible step of the map: destination,
+source and probability, by source and then by the exit's place in ``Map.exits``."""
+
+
+def exit_rows(the_map: Map, names: tuple[str, ...]) -> ExitRows:
+    """Every action's steps (:data:`ExitRows`) between the states ``names``: what the
+    reverse tables are made of, and the forward ones (``SparseTables.from_exits``)
+    without the reverse ones in between."""
+    return _exit_rows(the_map, names)
+
+
 def _transition_tables(the_map: Map, names: tuple[str, ...]) -> tuple[IntArray, FloatArray]:
     """``(A, N, W)`` source indices and probabilities of every action's reverse table.
+    Within a state's row the sources are in state order (what summing them relies on
+    to give the same numbers as a row built path by path)."""
+    n = len(names)
+    rows = _exit_rows(the_map, names)
+    width = 1
+    for dst, _, _ in rows:
+        if dst.size:
+            width = max(width, int(np.bincount(dst, minlength=n).max()))
+    src_all = np.zeros((len(ACTIONS), n, width), dtype=np.intp)
+    prob_all = np.zeros((len(ACTIONS), n, width))
+    for a, (dst, src, p) in enumerate(rows):
+        order = np.lexsort((src, dst))
+        dst, src, p = dst[order], src[order], p[order]
+        first = np.searchsorted(dst, dst, side="left")
+        slot = np.arange(dst.shape[0]) - first
+        src_all[a, dst, slot] = src
+        prob_all[a, dst, slot] = p
+    return src_all, prob_all
+
+
+def _exit_rows(the_map: Map, names: tuple[str, ...]) -> ExitRows:
+    """Every action's steps between the states ``names`` (:data:`ExitRows`).
 
     ``Map.exits(arrive_on, action)`` is the same, turn for turn, at arrivals of one
     :class:`~roomba_dsl.map.model.ExitShape` (:meth:`Map.exit_shape`: the crossroad's
@@ -135,8 +169,6 @@ def _transition_tables(the_map: Map, names: tuple[str, ...]) -> tuple[IntArray, 
     branches its exits leave by are the same too. So the map is asked once per kind of (exit
     shape, arrival branch) and the answer is carried to every arrival of that kind by
     branch: a 100x100 grid asks 4 x a few dozen questions, not 160,000.
-    Within a state's row the sources are in state order (what summing them relies on
-    to give the same numbers as a row built path by path).
     """
     n = len(names)
     index = {name: i for i, name in enumerate(names)}
@@ -167,7 +199,7 @@ def _transition_tables(the_map: Map, names: tuple[str, ...]) -> tuple[IntArray, 
             representative.append(name)
         kind_of[i] = kind
         at[i] = crossroad_ids[crossroad]
-    rows: list[tuple[IntArray, IntArray, FloatArray]] = []
+    rows: ExitRows = []
     for action in ACTIONS:
         # Per kind: the branches its exits leave by and their probabilities.
         exit_branch = np.full((len(representative), 4), -1, dtype=np.intp)
@@ -182,20 +214,7 @@ def _transition_tables(the_map: Map, names: tuple[str, ...]) -> tuple[IntArray, 
         keep = (p > 0.0) & (dst >= 0)
         src = np.broadcast_to(np.arange(n)[:, None], branch.shape)
         rows.append((dst[keep], src[keep], p[keep]))
-    width = 1
-    for dst, _, _ in rows:
-        if dst.size:
-            width = max(width, int(np.bincount(dst, minlength=n).max()))
-    src_all = np.zeros((len(ACTIONS), n, width), dtype=np.intp)
-    prob_all = np.zeros((len(ACTIONS), n, width))
-    for a, (dst, src, p) in enumerate(rows):
-        order = np.lexsort((src, dst))
-        dst, src, p = dst[order], src[order], p[order]
-        first = np.searchsorted(dst, dst, side="left")
-        slot = np.arange(dst.shape[0]) - first
-        src_all[a, dst, slot] = src
-        prob_all[a, dst, slot] = p
-    return src_all, prob_all
+    return rows
 
 
 # -- pure functions over log beliefs -------------------------------------------------

@@ -46,7 +46,7 @@ from types import MappingProxyType
 import numpy as np
 import numpy.typing as npt
 
-from roomba_dsl.localize.bayes import ACTIONS, transition_arrays
+from roomba_dsl.localize.bayes import ACTIONS, exit_rows
 from roomba_dsl.localize.marks import stripe_log_likelihood
 from roomba_dsl.localize.profile import MarkParams, RobotProfile
 from roomba_dsl.localize.shape import ReferenceBank, canonical_shapes, resample_batch
@@ -132,10 +132,10 @@ class LookalikeModel:
         ends = np.array([(*p.geometry[0], *p.geometry[-1]) for p in paths], dtype=float)
         straight = np.array([len(p.geometry) == 2 for p in paths])
         shape_of, shapes = _distinct_shapes(paths, ends, straight, params.resample_points)
-        src, prob = transition_arrays(the_map, names)
         spread_m = params.gate_m / params.resample_points / SPREADS_IN_GATE
         llr = -_noisy_costs(shapes, params.scale_min, params.scale_max, spread_m) / params.tau_m
-        tables = SparseTables.build(src, prob)
+        # The forward tables only: the check predicts from where the belief is.
+        tables = SparseTables.from_exits(exit_rows(the_map, names), len(names))
         depart = _headings(paths, ends, straight, from_end=False)
         arrive = _headings(paths, ends, straight, from_end=True)
         values, nominal_of = _nominal_rotations(tables.dst, depart, arrive)

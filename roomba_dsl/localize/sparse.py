@@ -189,6 +189,35 @@ class SparseTables:
             source, p = src[a][keep], prob[a][keep]
             order = np.lexsort((dst, source))  # by source, then destination
             rows.append((source[order], dst[order], p[order]))
+        inflow = np.append(np.max(np.add.reduce(prob, axis=2), axis=1), 1.0)
+        return cls._laid_out(rows, n, inflow)
+
+    @classmethod
+    def from_exits(
+        cls, rows: Sequence[tuple[IntArray, IntArray, FloatArray]], n: int
+    ) -> SparseTables:
+        """The tables :meth:`build` makes, from every action's steps (destination,
+        source, probability; ``bayes.exit_rows``) between ``n`` states, without the
+        reverse tables (what the localisability check needs)."""
+        forward = []
+        inflow = np.empty(len(rows) + 1)
+        for a, (dst, source, p) in enumerate(rows):
+            keep = p > 0.0
+            dst, source, p = dst[keep], source[keep], p[keep]
+            order = np.lexsort((dst, source))  # by source, then destination
+            forward.append((source[order], dst[order], p[order]))
+            # Summed into each state by source, as a reverse table's row holds them.
+            into = np.bincount(forward[-1][1], weights=forward[-1][2], minlength=n)
+            inflow[a] = into.max() if n else 0.0
+        inflow[-1] = 1.0
+        return cls._laid_out(forward, n, inflow)
+
+    @classmethod
+    def _laid_out(
+        cls, rows: Sequence[tuple[IntArray, IntArray, FloatArray]], n: int, inflow: FloatArray
+    ) -> SparseTables:
+        """The tables of every action's steps ordered by (source, destination)."""
+        actions = len(rows)
         width = max(1, *(int(np.bincount(s, minlength=n).max()) for s, _, _ in rows if s.size))
         dst_all = np.zeros((actions + 1, n, width), dtype=np.intp)
         prob_all = np.zeros((actions + 1, n, width))
@@ -198,7 +227,6 @@ class SparseTables:
             prob_all[a, source, slot] = p
         dst_all[actions, :, 0] = np.arange(n)
         prob_all[actions, :, 0] = 1.0
-        inflow = np.append(np.max(np.add.reduce(prob, axis=2), axis=1), 1.0)
         return cls(dst=dst_all, prob=prob_all, inflow_max=inflow)
 
 
