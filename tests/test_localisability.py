@@ -26,7 +26,9 @@ from roomba_dsl.localize.lint import (
     settle,
 )
 from roomba_dsl.localize.localisability import (
+    CARRY_FRACTION,
     LookalikeModel,
+    _predict,
     anywhere_confidence,
     arrival_confidence,
     simulate,
@@ -361,3 +363,37 @@ def test_sparse_steps_read_stripes_as_the_dense_steps_do() -> None:
                 np.testing.assert_allclose(got, np.exp(dense.log_belief), rtol=0, atol=0.02)
             belief = step.belief
     assert sparse_steps >= 20  # the comparison is not vacuous
+
+
+@pytest.mark.parametrize("name", ["warehouse.yaml", "marked.yaml"])
+def test_a_prediction_is_the_plain_loop_over_the_states_holding_mass(name: str) -> None:
+    model = LookalikeModel.build(load_map(str(MAPS / name)), PROFILE)
+    n = model.size
+    rng = np.random.default_rng(7)
+    belief = rng.dirichlet(np.full(n, 0.3), size=5)
+    belief[2] = 1.0 / n  # uniform: every state carries
+    belief[3] = 0.0
+    belief[3, 4] = 1.0  # one state carries, the rest is below the carry fraction
+    codes = rng.integers(0, model.tables.dst.shape[0] - 1, size=5)
+    measured = rng.uniform(-math.pi, math.pi, size=5)
+    got = _predict(model, belief, codes, measured)
+
+    expected = np.zeros_like(belief)
+    fit = np.exp(model.rotation.log_likelihood(measured[:, None], model.nominal_rad[None, :]))
+    kidnap = model.kidnap_p
+    for row in range(belief.shape[0]):
+        moved = 0.0
+        for state in range(n):
+            if belief[row, state] <= CARRY_FRACTION / n:
+                continue
+            exits = model.tables.dst[codes[row], state]
+            weight = (
+                model.tables.prob[codes[row], state] * fit[row][model.nominal_of[codes[row], state]]
+            )
+            share = belief[row, state] * (1.0 - kidnap)
+            for to, w in zip(exits, weight, strict=True):
+                expected[row, to] += w * share / max(weight.sum(), 1e-300)
+            moved += share
+        total = belief[row].sum()
+        expected[row] += (kidnap * total + total * (1.0 - kidnap) - moved) / n
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-15)

@@ -495,27 +495,35 @@ def _predict(
 ) -> FloatArray:
     """Eq. 7 with the kidnap mixture and turn evidence, carried from where the belief
     holds mass: each row's action (``codes``) is the one meant for the turn its truth
-    made, and ``measured`` the rotation its robot measured there."""
+    made, and ``measured`` the rotation its robot measured there.
+
+    Row by row: a row's exits (a few thousand by four on a 100x100 grid) stay in the
+    cache between the gathers, and each bin sums its terms in the order a batch of
+    all rows would."""
     count, n = belief.shape
     flat_belief = belief.reshape(-1)
     carried_at = np.flatnonzero(flat_belief > CARRY_FRACTION / n)  # row * n + state
     rows, sources = np.divmod(carried_at, n)
-    entry = codes[rows] * n + sources  # into the tables' (A + 1) * N rows
-    width = model.tables.dst.shape[2]
-    dst = model.tables.dst.reshape(-1, width).take(entry, axis=0)  # (E, W)
+    share = flat_belief.take(carried_at) * (1.0 - model.kidnap_p)
     # p(measured | nominal) per row and distinct nominal rotation, then gathered.
     fit = np.exp(model.rotation.log_likelihood(measured[:, None], model.nominal_rad[None, :]))
-    nominal = model.nominal_of.reshape(-1, width).take(entry, axis=0)
-    nominal += (rows * fit.shape[1])[:, None]
-    weight = model.tables.prob.reshape(-1, width).take(entry, axis=0)
-    weight *= fit.reshape(-1).take(nominal)
-    total = np.add.reduce(weight, axis=1, keepdims=True)
-    np.maximum(total, 1e-300, out=total)  # a source with no exit keeps no mass to share
-    share = flat_belief.take(carried_at) * (1.0 - model.kidnap_p)
-    weight *= (share / total[:, 0])[:, None]
-    dst += (rows * n)[:, None]
-    sums = np.bincount(dst.reshape(-1), weights=weight.reshape(-1), minlength=count * n)
-    carried: FloatArray = sums.reshape(count, n).astype(np.float64, copy=False)
+    width = model.tables.dst.shape[2]
+    dst_table = model.tables.dst.reshape(-1, width)  # (A + 1) * N rows
+    prob_table = model.tables.prob.reshape(-1, width)
+    nominal_table = model.nominal_of.reshape(-1, width)
+    bounds = np.searchsorted(rows, np.arange(count + 1)).tolist()
+    carried: FloatArray = np.empty((count, n))
+    for row in range(count):
+        at = slice(bounds[row], bounds[row + 1])
+        entry = sources[at] + int(codes[row]) * n
+        weight = prob_table.take(entry, axis=0)  # (E, W)
+        weight *= fit[row].take(nominal_table.take(entry, axis=0))
+        total = np.add.reduce(weight, axis=1)
+        np.maximum(total, 1e-300, out=total)  # a source with no exit keeps no mass to share
+        weight *= (share[at] / total)[:, None]
+        carried[row] = np.bincount(
+            dst_table.take(entry, axis=0).reshape(-1), weights=weight.reshape(-1), minlength=n
+        )
     moved = np.bincount(rows, weights=share, minlength=count)
     rest = np.add.reduce(belief, axis=1) * (1.0 - model.kidnap_p) - moved
     carried += ((model.kidnap_p * np.add.reduce(belief, axis=1) + rest) / n)[:, None]
