@@ -501,31 +501,30 @@ def _predict(
     cache between the gathers, and each bin sums its terms in the order a batch of
     all rows would."""
     count, n = belief.shape
-    flat_belief = belief.reshape(-1)
-    carried_at = np.flatnonzero(flat_belief > CARRY_FRACTION / n)  # row * n + state
-    rows, sources = np.divmod(carried_at, n)
-    share = flat_belief.take(carried_at) * (1.0 - model.kidnap_p)
+    keep = 1.0 - model.kidnap_p
     # p(measured | nominal) per row and distinct nominal rotation, then gathered.
     fit = np.exp(model.rotation.log_likelihood(measured[:, None], model.nominal_rad[None, :]))
     width = model.tables.dst.shape[2]
     dst_table = model.tables.dst.reshape(-1, width)  # (A + 1) * N rows
     prob_table = model.tables.prob.reshape(-1, width)
     nominal_table = model.nominal_of.reshape(-1, width)
-    bounds = np.searchsorted(rows, np.arange(count + 1)).tolist()
     carried: FloatArray = np.empty((count, n))
+    moved = np.empty(count)
     for row in range(count):
-        at = slice(bounds[row], bounds[row + 1])
-        entry = sources[at] + int(codes[row]) * n
+        sources = np.flatnonzero(belief[row] > CARRY_FRACTION / n)
+        share = belief[row].take(sources) * keep
+        entry = sources + int(codes[row]) * n
         weight = prob_table.take(entry, axis=0)  # (E, W)
         weight *= fit[row].take(nominal_table.take(entry, axis=0))
         total = np.add.reduce(weight, axis=1)
         np.maximum(total, 1e-300, out=total)  # a source with no exit keeps no mass to share
-        weight *= (share[at] / total)[:, None]
+        weight *= (share / total)[:, None]
         carried[row] = np.bincount(
             dst_table.take(entry, axis=0).reshape(-1), weights=weight.reshape(-1), minlength=n
         )
-    moved = np.bincount(rows, weights=share, minlength=count)
-    rest = np.add.reduce(belief, axis=1) * (1.0 - model.kidnap_p) - moved
+        # Summed one by one (bincount), not pairwise: the figures of a batch of rows.
+        moved[row] = np.bincount(np.zeros_like(sources), weights=share, minlength=1)[0]
+    rest = np.add.reduce(belief, axis=1) * keep - moved
     carried += ((model.kidnap_p * np.add.reduce(belief, axis=1) + rest) / n)[:, None]
     return carried
 
