@@ -201,10 +201,14 @@ class SparseTables:
         reverse tables (what the localisability check needs)."""
         forward = []
         inflow = np.empty(len(rows) + 1)
+        seen: tuple[IntArray, IntArray, IntArray] | None = None
         for a, (dst, source, p) in enumerate(rows):
             keep = p > 0.0
             dst, source, p = dst[keep], source[keep], p[keep]
-            order = np.lexsort((dst, source))  # by source, then destination
+            # Where every turn can happen, the actions list the same steps: sorted once.
+            if seen is None or not (_same(seen[0], dst) and _same(seen[1], source)):
+                seen = (dst, source, np.lexsort((dst, source)))  # by source, then destination
+            order = seen[2]
             forward.append((source[order], dst[order], p[order]))
             # Summed into each state by source, as a reverse table's row holds them.
             into = np.bincount(forward[-1][1], weights=forward[-1][2], minlength=n)
@@ -221,13 +225,20 @@ class SparseTables:
         width = max(1, *(int(np.bincount(s, minlength=n).max()) for s, _, _ in rows if s.size))
         dst_all = np.zeros((actions + 1, n, width), dtype=np.intp)
         prob_all = np.zeros((actions + 1, n, width))
+        slot, slotted = np.empty(0, dtype=np.intp), np.empty(0, dtype=np.intp)
         for a, (source, dst, p) in enumerate(rows):
-            slot = np.arange(source.shape[0]) - np.searchsorted(source, source, side="left")
+            if not _same(slotted, source):
+                slot = np.arange(source.shape[0]) - np.searchsorted(source, source, side="left")
+                slotted = source
             dst_all[a, source, slot] = dst
             prob_all[a, source, slot] = p
         dst_all[actions, :, 0] = np.arange(n)
         prob_all[actions, :, 0] = 1.0
         return cls(dst=dst_all, prob=prob_all, inflow_max=inflow)
+
+
+def _same(a: IntArray, b: IntArray) -> bool:
+    return a is b or np.array_equal(a, b)
 
 
 @dataclass(frozen=True, eq=False)
