@@ -30,7 +30,17 @@ same command):
   landmarks 0.279 s, first compile 0.489 s, compile again 0.024 s; after: 0.506,
   0.206, 0.050, 0.263, 0.431 and 0.015 s (at this load, steps under 0.05 s are noise).
 
-What the "after" is made of: the check imports no jsonschema for the robot profile
+Session 3, round 2 (compile now runs the W501 check of the mission's goals; load
+average 2 to 3; "before" is main at 164af7c, interleaved runs): end to end, CPU,
+2.32 s (2.23-2.39) before, 2.11 s (1.97-2.23) after; ``benchmarks/bench_marks.py
+--scenario none --runs 5`` puts compile's check at 0.61 s (0.59-0.63) before and
+0.47 s (0.45-0.50) after, and ``compile --json`` end to end at 2.37 s (2.30-2.41) and
+2.10 s (2.07-2.15). The check builds its forward tables straight from the map's exits
+and predicts one belief row at a time (in the cache; the same sums, bit for bit).
+These figures compile the package's modules on every start (the machine sets
+PYTHONDONTWRITEBYTECODE); with bytecode cached a start costs about 0.07 s less.
+
+What the round 1 "after" is made of: the check imports no jsonschema for the robot profile
 (map/schema.py asks jsonschema-rs first), the collector does not scan the map and
 plan (cli/mission_cmd.py), the plan's JSON is written without the generator encoder
 (cli/json_text.py), the map checks and the planning graph make fewer Python calls per
