@@ -46,7 +46,7 @@ from types import MappingProxyType
 import numpy as np
 import numpy.typing as npt
 
-from roomba_dsl.localize.bayes import ACTIONS, transition_arrays
+from roomba_dsl.localize.bayes import ACTIONS, exit_rows
 from roomba_dsl.localize.marks import stripe_log_likelihood
 from roomba_dsl.localize.profile import MarkParams, RobotProfile
 from roomba_dsl.localize.shape import ReferenceBank, canonical_shapes, resample_batch
@@ -132,10 +132,10 @@ class LookalikeModel:
         ends = np.array([(*p.geometry[0], *p.geometry[-1]) for p in paths], dtype=float)
         straight = np.array([len(p.geometry) == 2 for p in paths])
         shape_of, shapes = _distinct_shapes(paths, ends, straight, params.resample_points)
-        src, prob = transition_arrays(the_map, names)
         spread_m = params.gate_m / params.resample_points / SPREADS_IN_GATE
         llr = -_noisy_costs(shapes, params.scale_min, params.scale_max, spread_m) / params.tau_m
-        tables = SparseTables.build(src, prob)
+        # The forward tables only: the check predicts from where the belief is.
+        tables = SparseTables.from_exits(exit_rows(the_map, names), len(names))
         depart = _headings(paths, ends, straight, from_end=False)
         arrive = _headings(paths, ends, straight, from_end=True)
         values, nominal_of = _nominal_rotations(tables.dst, depart, arrive)
@@ -495,29 +495,36 @@ def _predict(
 ) -> FloatArray:
     """Eq. 7 with the kidnap mixture and turn evidence, carried from where the belief
     holds mass: each row's action (``codes``) is the one meant for the turn its truth
-    made, and ``measured`` the rotation its robot measured there."""
+    made, and ``measured`` the rotation its robot measured there.
+
+    Row by row: a row's exits (a few thousand by four on a 100x100 grid) stay in the
+    cache between the gathers, and each bin sums its terms in the order a batch of
+    all rows would."""
     count, n = belief.shape
-    flat_belief = belief.reshape(-1)
-    carried_at = np.flatnonzero(flat_belief > CARRY_FRACTION / n)  # row * n + state
-    rows, sources = np.divmod(carried_at, n)
-    entry = codes[rows] * n + sources  # into the tables' (A + 1) * N rows
-    width = model.tables.dst.shape[2]
-    dst = model.tables.dst.reshape(-1, width).take(entry, axis=0)  # (E, W)
+    keep = 1.0 - model.kidnap_p
     # p(measured | nominal) per row and distinct nominal rotation, then gathered.
     fit = np.exp(model.rotation.log_likelihood(measured[:, None], model.nominal_rad[None, :]))
-    nominal = model.nominal_of.reshape(-1, width).take(entry, axis=0)
-    nominal += (rows * fit.shape[1])[:, None]
-    weight = model.tables.prob.reshape(-1, width).take(entry, axis=0)
-    weight *= fit.reshape(-1).take(nominal)
-    total = np.add.reduce(weight, axis=1, keepdims=True)
-    np.maximum(total, 1e-300, out=total)  # a source with no exit keeps no mass to share
-    share = flat_belief.take(carried_at) * (1.0 - model.kidnap_p)
-    weight *= (share / total[:, 0])[:, None]
-    dst += (rows * n)[:, None]
-    sums = np.bincount(dst.reshape(-1), weights=weight.reshape(-1), minlength=count * n)
-    carried: FloatArray = sums.reshape(count, n).astype(np.float64, copy=False)
-    moved = np.bincount(rows, weights=share, minlength=count)
-    rest = np.add.reduce(belief, axis=1) * (1.0 - model.kidnap_p) - moved
+    width = model.tables.dst.shape[2]
+    dst_table = model.tables.dst.reshape(-1, width)  # (A + 1) * N rows
+    prob_table = model.tables.prob.reshape(-1, width)
+    nominal_table = model.nominal_of.reshape(-1, width)
+    carried: FloatArray = np.empty((count, n))
+    moved = np.empty(count)
+    for row in range(count):
+        sources = np.flatnonzero(belief[row] > CARRY_FRACTION / n)
+        share = belief[row].take(sources) * keep
+        entry = sources + int(codes[row]) * n
+        weight = prob_table.take(entry, axis=0)  # (E, W)
+        weight *= fit[row].take(nominal_table.take(entry, axis=0))
+        total = np.add.reduce(weight, axis=1)
+        np.maximum(total, 1e-300, out=total)  # a source with no exit keeps no mass to share
+        weight *= (share / total)[:, None]
+        carried[row] = np.bincount(
+            dst_table.take(entry, axis=0).reshape(-1), weights=weight.reshape(-1), minlength=n
+        )
+        # Summed one by one (bincount), not pairwise: the figures of a batch of rows.
+        moved[row] = np.bincount(np.zeros_like(sources), weights=share, minlength=1)[0]
+    rest = np.add.reduce(belief, axis=1) * keep - moved
     carried += ((model.kidnap_p * np.add.reduce(belief, axis=1) + rest) / n)[:, None]
     return carried
 
