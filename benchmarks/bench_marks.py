@@ -370,9 +370,9 @@ def _validate_check(path: str, data: bytes, the_map: Map) -> object:
 
 
 def _compile_check(path: str, data: bytes, the_map: Map, plan: Any) -> object:
-    from roomba_dsl.cli.lookalikes import lookalike_diagnostics
+    from roomba_dsl.cli.lookalikes import check_lookalikes
 
-    return lookalike_diagnostics(path, data, the_map, PROFILE, mission_needs(plan))
+    return check_lookalikes(path, data, the_map, PROFILE, mission_needs(plan), mission=True)[0]
 
 
 def _med(values: list[float]) -> str:

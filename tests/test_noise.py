@@ -21,6 +21,7 @@ from roomba_dsl.map.model import Map
 from roomba_dsl.sim.noise import (
     DEFAULT_NOISE,
     Course,
+    Drives,
     NoiseDraws,
     NoiseModel,
     Track,
@@ -155,33 +156,34 @@ def test_default_tour_drift_is_the_papers_figure(paper_map: Map) -> None:
     assert 0.5 < float(np.mean(drifts)) < 0.7
 
 
-@pytest.mark.parametrize("path", ["c1", "b1", "f2", "e1"])
-def test_a_batch_of_drives_is_each_drive_alone(paper_map: Map, path: str) -> None:
-    # Monte Carlo drives many trials of one path at once; each row must be bit for bit
-    # the trial's own drive (its own track, its own generator, bursts included).
-    model = replace(DEFAULT_NOISE, burst_p=0.5)
-    course = course_for(paper_map.directed_paths[path].geometry, PROFILE, model)
-    state = np.random.default_rng(9)
-    tracks = [
+def _random_tracks(state: np.random.Generator, count: int, *, unknown_every: int) -> list[Track]:
+    """``count`` tracks from all over: poses, times, residuals, some headings unknown."""
+    return [
         Track(
-            Pose(*state.uniform(-3, 3, 2), float(state.uniform(-7, 7))),
+            Pose(
+                float(state.uniform(-3, 3)),
+                float(state.uniform(-3, 3)),
+                float(state.uniform(-7, 7)),
+            ),
             t_s=float(state.uniform(0, 50)),
-            heading_rad=None if k % 3 == 0 else float(state.uniform(-4, 4)),
+            heading_rad=None if k % unknown_every == 0 else float(state.uniform(-4, 4)),
             left_residual=float(state.random()),
             right_residual=float(state.random()),
         )
-        for k in range(11)
+        for k in range(count)
     ]
-    draws = NoiseDraws.empty(course, len(tracks))
-    for k in range(len(tracks)):
-        draw_noise(draws, k, course, np.random.default_rng(100 + k), model)
-    assert (draws.burst_at >= 0).any() and (draws.burst_at < 0).any()
-    drives = drive_courses(course, Tracks.of(tracks), draws, PROFILE, model)
-    # The rotation's two headings, weighed over the window columns only.
-    departs, arrives = crossroad_headings_rad(drives.x_m, drives.y_m, drives.phi_rad)
-    for k, track in enumerate(tracks):
+
+
+def _assert_each_row_is_the_drive_alone(
+    drives: Drives, courses: list[Course], tracks: list[Track], seed: int, model: NoiseModel
+) -> None:
+    """Row k of ``drives`` is course k driven alone from track k with generator
+    ``seed + k``, and its departure and arrival headings (the rotation's two, weighed
+    over the window columns only) are the ones measured on that drive alone."""
+    departs, arrives = crossroad_headings_rad(drives.x_m, drives.y_m, drives.phi_rad, drives.steps)
+    for k, (course, track) in enumerate(zip(courses, tracks, strict=True)):
         alone, next_track = drive_segment(
-            course, track, np.random.default_rng(100 + k), PROFILE, model
+            course, track, np.random.default_rng(seed + k), PROFILE, model
         )
         np.testing.assert_array_equal(drives.samples(k), alone)
         assert drives.tracks.track(k) == next_track
@@ -191,6 +193,21 @@ def test_a_batch_of_drives_is_each_drive_alone(paper_map: Map, path: str) -> Non
         ):
             measured = None if math.isnan(batched) else float(batched)
             assert measured == odometry_heading_rad(alone, window, from_end=from_end)
+
+
+@pytest.mark.parametrize("path", ["c1", "b1", "f2", "e1"])
+def test_a_batch_of_drives_is_each_drive_alone(paper_map: Map, path: str) -> None:
+    # Monte Carlo drives many trials of one path at once; each row must be bit for bit
+    # the trial's own drive (its own track, its own generator, bursts included).
+    model = replace(DEFAULT_NOISE, burst_p=0.5)
+    course = course_for(paper_map.directed_paths[path].geometry, PROFILE, model)
+    tracks = _random_tracks(np.random.default_rng(9), 11, unknown_every=3)
+    draws = NoiseDraws.empty(course, len(tracks))
+    for k in range(len(tracks)):
+        draw_noise(draws, k, course, np.random.default_rng(100 + k), model)
+    assert (draws.burst_at >= 0).any() and (draws.burst_at < 0).any()
+    drives = drive_courses(course, Tracks.of(tracks), draws, PROFILE, model)
+    _assert_each_row_is_the_drive_alone(drives, [course] * len(tracks), tracks, 100, model)
 
 
 def test_drives_of_different_paths_padded_together_are_each_drive_alone(paper_map: Map) -> None:
@@ -204,31 +221,9 @@ def test_drives_of_different_paths_padded_together_are_each_drive_alone(paper_ma
         for k in range(17)
     ]
     assert len({c.ds.shape[0] for c in courses}) > 1 and len({c.kind for c in courses}) > 2
-    state = np.random.default_rng(3)
-    tracks = [
-        Track(
-            Pose(*state.uniform(-3, 3, 2), float(state.uniform(-7, 7))),
-            t_s=float(state.uniform(0, 50)),
-            heading_rad=None if k % 4 == 0 else float(state.uniform(-4, 4)),
-            left_residual=float(state.random()),
-            right_residual=float(state.random()),
-        )
-        for k in range(len(courses))
-    ]
+    tracks = _random_tracks(np.random.default_rng(3), len(courses), unknown_every=4)
     draws = NoiseDraws.ragged(courses)
     for k, course in enumerate(courses):
         draw_noise(draws, k, course, np.random.default_rng(200 + k), model)
     drives = drive_courses(Course.ragged(courses), Tracks.of(tracks), draws, PROFILE, model)
-    departs, arrives = crossroad_headings_rad(drives.x_m, drives.y_m, drives.phi_rad, drives.steps)
-    for k, (course, track) in enumerate(zip(courses, tracks, strict=True)):
-        alone, next_track = drive_segment(
-            course, track, np.random.default_rng(200 + k), PROFILE, model
-        )
-        np.testing.assert_array_equal(drives.samples(k), alone)
-        assert drives.tracks.track(k) == next_track
-        for batched, window, from_end in (
-            (departs[k], DEPART_WINDOW_M, False),
-            (arrives[k], ARRIVE_WINDOW_M, True),
-        ):
-            measured = None if math.isnan(batched) else float(batched)
-            assert measured == odometry_heading_rad(alone, window, from_end=from_end)
+    _assert_each_row_is_the_drive_alone(drives, courses, tracks, 200, model)

@@ -49,32 +49,6 @@ def mission_span(plan: Plan) -> Span | None:
     return None
 
 
-def lookalike_diagnostics(
-    file: str,
-    data: bytes,
-    the_map: Map,
-    profile: RobotProfile,
-    needs: Sequence[Need],
-    *,
-    strict: bool = False,
-    anywhere_span: Span | None = None,
-) -> list[Diagnostic]:
-    """W501 (W502) for each need of a mission the map may not meet (`compile`), at its
-    crossroad's line in the map file ``file`` (whose bytes are ``data``); errors when
-    ``strict``."""
-    found, _ = check_lookalikes(
-        file,
-        data,
-        the_map,
-        profile,
-        needs,
-        strict=strict,
-        anywhere_span=anywhere_span,
-        mission=True,
-    )
-    return found
-
-
 def check_lookalikes(
     file: str,
     data: bytes,

@@ -184,13 +184,13 @@ def _collector_paused() -> Iterator[None]:
 
 def _lookalikes(compiled: CompiledMission, args: argparse.Namespace) -> list[Diagnostic]:
     """W501 for the crossroads the mission must confirm (errors with ``--strict``)."""
-    from roomba_dsl.cli.lookalikes import lookalike_diagnostics, mission_needs, mission_span
+    from roomba_dsl.cli.lookalikes import check_lookalikes, mission_needs, mission_span
     from roomba_dsl.fileio import read_input_bytes
     from roomba_dsl.localize.profile import load_profile
     from roomba_dsl.map.yamlio import MAX_BYTES
 
     data = read_input_bytes(compiled.map_file, "map file", limit=MAX_BYTES + 1)
-    return lookalike_diagnostics(
+    found, _ = check_lookalikes(
         compiled.map_file,
         data,
         compiled.the_map,
@@ -198,7 +198,9 @@ def _lookalikes(compiled: CompiledMission, args: argparse.Namespace) -> list[Dia
         mission_needs(compiled.plan),
         strict=args.strict,
         anywhere_span=mission_span(compiled.plan),
+        mission=True,
     )
+    return found
 
 
 def _outlook_skipped(plan: Plan, the_map: Map, *, forced: bool) -> str | None:
