@@ -32,6 +32,20 @@ def test_each_class_is_printed_with_its_paths_where_the_map_says_them(
     assert "lay a tape mark at one of D, F" in captured.err
 
 
+def test_json_carries_the_proposed_marks_it_prints_as_text(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # --propose-marks with --json must not drop the marks the user asked for.
+    assert main(["validate", "--propose-marks", LOOKALIKE]) == 0
+    text = capsys.readouterr().out
+    assert main(["validate", "--json", "--propose-marks", LOOKALIKE]) == 0
+    found = json.loads(capsys.readouterr().out)
+    assert [d["code"] for d in found["diagnostics"]] == ["W501"]
+    (proposal,) = found["proposed_marks"]
+    assert proposal["file"] == LOOKALIKE
+    assert "crossroads:\n" in proposal["yaml"] and proposal["yaml"] in text
+
+
 def test_json_carries_the_classes_and_the_warnings(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["validate", "--json", "--lookalikes", LOOKALIKE]) == 0
     found = json.loads(capsys.readouterr().out)

@@ -95,6 +95,7 @@ def register(top: Any, groups: dict[str, Any]) -> None:
 def _validate(args: argparse.Namespace) -> int:
     every: list[Diagnostic] = []
     listings: list[dict[str, Any]] = []
+    proposals: list[dict[str, str]] = []
     unreadable = False
     for file in args.maps:
         try:
@@ -105,6 +106,8 @@ def _validate(args: argparse.Namespace) -> int:
         every.extend(diags)
         if listing is not None:
             listings.append(listing.to_json())
+        if proposal is not None:
+            proposals.append({"file": file, "yaml": proposal})
         if not args.json:
             if diags:
                 print_diagnostics(diags)
@@ -116,8 +119,13 @@ def _validate(args: argparse.Namespace) -> int:
                 sys.stdout.write(listing.text())
     if args.json:
         found = [d.to_json() for d in every]
-        # With --lookalikes the listing rides along: an object, not the plain list.
-        shown = {"diagnostics": found, "lookalikes": listings} if args.lookalikes else found
+        # With --lookalikes or --propose-marks what they give rides along: an object,
+        # not the plain list.
+        shown: object = found
+        if args.lookalikes or args.propose_marks:
+            extra = {"lookalikes": listings} if args.lookalikes else {}
+            extra |= {"proposed_marks": proposals} if args.propose_marks else {}
+            shown = {"diagnostics": found, **extra}
         print(json.dumps(shown, indent=2))
     if unreadable:
         return 2
